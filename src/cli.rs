@@ -1,6 +1,8 @@
 //! The command line: parses arguments and calls the library. Exit codes: 0 ok, 2 bad input,
 //! 1 internal failure.
 
+use std::path::PathBuf;
+
 use clap::{Parser, Subcommand};
 
 use crate::backend::Backend;
@@ -28,6 +30,53 @@ pub enum Command {
     Inspect {
         #[command(subcommand)]
         what: InspectCmd,
+    },
+    /// Synthetic UV albedo maps with exact ground truth.
+    Simulate {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 100)]
+        count: usize,
+        #[arg(long, default_value_t = 64)]
+        size: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Scene TOML (fixes light / camera / preset when it says so).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Replace an existing output folder.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Train the encoder through the physics decoder (no --data: on the config's simulated set).
+    Train {
+        /// Training config TOML (default: the embedded configs/default.toml; on --resume, the run's own).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, default_value = "runs/default")]
+        out: PathBuf,
+        /// Continue a stopped run from its last checkpoint.
+        #[arg(long)]
+        resume: bool,
+        #[arg(long)]
+        force: bool,
+        /// Stop after this many epochs (the run can be resumed).
+        #[arg(long)]
+        stop_after: Option<usize>,
+    },
+    /// Score a checkpoint against a simulated dataset's ground truth (JSON on stdout).
+    Evaluate {
+        /// A training run folder.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// A simulated dataset (with truth/).
+        #[arg(long)]
+        data: PathBuf,
+        /// Use the last checkpoint instead of the best one.
+        #[arg(long)]
+        last: bool,
     },
     /// Measure accuracy against time for the decoder's knobs.
     Bench {
@@ -114,6 +163,11 @@ fn camera_choice(b: Option<String>, name: Option<String>) -> Result<CameraChoice
     }
 }
 
+fn is_tty() -> bool {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal()
+}
+
 fn print_json(v: &serde_json::Value) -> Result<()> {
     println!(
         "{}",
@@ -148,6 +202,65 @@ pub fn run(cli: Cli) -> Result<()> {
                 } => inspect::pixel(fmel, fblood, &light, &camera_choice(b, name)?, preset, step)?,
             };
             print_json(&v)
+        }
+        Command::Simulate {
+            out,
+            count,
+            size,
+            seed,
+            scene,
+            force,
+        } => {
+            let scene = match scene {
+                Some(p) => crate::scene::Scene::load(&p)?,
+                None => crate::scene::Scene::default(),
+            };
+            let opts = crate::simulate::SimulateOptions {
+                count,
+                size,
+                seed,
+                force,
+                progress: is_tty(),
+            };
+            let truths = crate::simulate::simulate(&out, &scene, &opts)?;
+            eprintln!("wrote {} samples to {}", truths.len(), out.display());
+            Ok(())
+        }
+        Command::Train {
+            config,
+            data,
+            out,
+            resume,
+            force,
+            stop_after,
+        } => {
+            let cfg = match (&config, resume) {
+                (Some(path), _) => crate::train::TrainConfig::load(path)?,
+                (None, true) => crate::train::TrainConfig::load(&out.join("config.toml"))?,
+                (None, false) => crate::train::TrainConfig::embedded_default()?,
+            };
+            let opts = crate::train::TrainOptions {
+                config: cfg,
+                data,
+                out: out.clone(),
+                resume,
+                force,
+                backend: cli.backend,
+                progress: is_tty(),
+                stop_after,
+            };
+            let m = crate::train::train(&opts)?;
+            print_json(
+                &serde_json::json!({ "run": out.display().to_string(), "final_validation": m }),
+            )
+        }
+        Command::Evaluate {
+            checkpoint,
+            data,
+            last,
+        } => {
+            let m = crate::evaluate::evaluate_run(&checkpoint, &data, last, cli.backend)?;
+            print_json(&serde_json::to_value(m).map_err(|e| Error::Internal(e.to_string()))?)
         }
         Command::Bench { only, quick } => match only.as_str() {
             "lut" => {

@@ -20,6 +20,14 @@ pub enum Error {
     #[error("{path}: {message}")]
     Config { path: PathBuf, message: String },
 
+    /// An input file (image, map, PPG, checkpoint) is unreadable or not what was expected.
+    #[error("{path}: expected {expected}")]
+    Input { path: PathBuf, expected: String },
+
+    /// Training produced a non-finite loss; the last good checkpoint is kept.
+    #[error("{0}")]
+    Diverged(String),
+
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -47,6 +55,13 @@ impl Error {
         }
     }
 
+    pub fn input(path: impl Into<PathBuf>, expected: impl Into<String>) -> Self {
+        Error::Input {
+            path: path.into(),
+            expected: expected.into(),
+        }
+    }
+
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
@@ -57,7 +72,7 @@ impl Error {
     /// Exit code for the CLI: 2 for bad input, 1 for internal failures.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Internal(_) => 1,
+            Error::Internal(_) | Error::Diverged(_) => 1,
             _ => 2,
         }
     }

@@ -544,3 +544,14 @@ fn stability_black_white_and_masked_pixels() {
     assert!(all_finite(&g) && all_finite(&to_vec(zb.grad(&grads).unwrap())));
     assert_eq!(&g[2..], &[0.0, 0.0], "masked pixels get no gradient");
 }
+
+#[test]
+fn shipped_scene_files_parse_and_build() {
+    let d = device();
+    for entry in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenes")).unwrap()
+    {
+        let path = entry.unwrap().path();
+        let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        Decoder::new(&scene, &d).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+}

@@ -1,0 +1,293 @@
+//! Albedo datasets: folders of PNG/JPEG images (8/16-bit, RGB or RGBA with alpha as the mask,
+//! or a `mask/` folder), resized to the configured size and linearised; a simulated dataset
+//! (`albedo/`, `mask/`, `truth/`) also brings its ground truth.
+
+use std::path::{Path, PathBuf};
+
+use burn::tensor::{Device, Tensor, TensorData};
+use image::imageops::FilterType;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::physics::image::srgb_to_linear;
+use crate::simulate::{Sample, Truth};
+
+/// How the 8/16-bit albedo is linearised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Transfer {
+    /// The exact sRGB transfer function (what `simulate` encodes with).
+    #[default]
+    #[serde(rename = "srgb")]
+    Srgb,
+    /// v^2.2, as the paper.
+    #[serde(rename = "gamma2.2")]
+    Gamma22,
+}
+
+impl Transfer {
+    pub fn linearise(self, v: f32) -> f32 {
+        match self {
+            Transfer::Srgb => srgb_to_linear(v as f64) as f32,
+            Transfer::Gamma22 => v.max(0.0).powf(2.2),
+        }
+    }
+}
+
+/// Ground truth of a simulated item.
+#[derive(Debug, Clone)]
+pub struct ItemTruth {
+    pub fmel: Vec<f32>,
+    pub fblood: Vec<f32>,
+    pub meta: Truth,
+}
+
+/// One albedo, linear RGB channel-first [3·H·W], mask [H·W] (1 inside), optional truth.
+#[derive(Debug, Clone)]
+pub struct Item {
+    pub id: String,
+    pub rgb: Vec<f32>,
+    pub mask: Vec<f32>,
+    pub truth: Option<ItemTruth>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub size: usize,
+    pub items: Vec<Item>,
+}
+
+fn is_image(p: &Path) -> bool {
+    matches!(
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref(),
+        Some("png" | "jpg" | "jpeg")
+    )
+}
+
+/// The image files of a folder, sorted by name.
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && is_image(p))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Load one albedo image as linear RGB [3·size·size] and its alpha mask (if it has alpha).
+pub fn load_albedo(
+    path: &Path,
+    size: usize,
+    transfer: Transfer,
+) -> Result<(Vec<f32>, Option<Vec<f32>>)> {
+    let img = image::ImageReader::open(path)
+        .map_err(|e| Error::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?
+        .decode()
+        .map_err(|e| Error::input(path, format!("a PNG or JPEG image ({e})")))?;
+    let (w, h) = (img.width(), img.height());
+    if w < 4 || h < 4 {
+        return Err(Error::input(
+            path,
+            format!("an image of at least 4×4 pixels, got {w}×{h}"),
+        ));
+    }
+    if (w as u64) * (h as u64) > 64_000_000 {
+        return Err(Error::input(
+            path,
+            format!("an image of at most 64 megapixels, got {w}×{h}"),
+        ));
+    }
+    let has_alpha = img.color().has_alpha();
+    let rgba = img.to_rgba32f();
+    let rgba = if (w, h) != (size as u32, size as u32) {
+        image::imageops::resize(&rgba, size as u32, size as u32, FilterType::Triangle)
+    } else {
+        rgba
+    };
+    let n = size * size;
+    let mut rgb = vec![0f32; 3 * n];
+    let mut alpha = vec![0f32; n];
+    for (k, p) in rgba.pixels().enumerate() {
+        for c in 0..3 {
+            rgb[c * n + k] = transfer.linearise(p.0[c].clamp(0.0, 1.0));
+        }
+        alpha[k] = if p.0[3] > 0.5 { 1.0 } else { 0.0 };
+    }
+    Ok((rgb, has_alpha.then_some(alpha)))
+}
+
+/// Load a mask image (any format; > 50 % grey is inside), resized with nearest neighbour.
+pub fn load_mask(path: &Path, size: usize, expect: (u32, u32)) -> Result<Vec<f32>> {
+    let img = image::open(path).map_err(|e| Error::input(path, format!("a mask image ({e})")))?;
+    if (img.width(), img.height()) != expect {
+        return Err(Error::input(
+            path,
+            format!(
+                "a mask of the albedo's size {}×{}, got {}×{}",
+                expect.0,
+                expect.1,
+                img.width(),
+                img.height()
+            ),
+        ));
+    }
+    let luma = img.to_luma8();
+    let luma = image::imageops::resize(&luma, size as u32, size as u32, FilterType::Nearest);
+    Ok(luma
+        .pixels()
+        .map(|p| if p.0[0] > 127 { 1.0 } else { 0.0 })
+        .collect())
+}
+
+fn read_map(path: &Path, size: usize) -> Result<Vec<f32>> {
+    let arr: ndarray::Array2<f32> = ndarray_npy::read_npy(path)
+        .map_err(|e| Error::input(path, format!("a float32 .npy map ({e})")))?;
+    if arr.dim() != (size, size) {
+        return Err(Error::input(
+            path,
+            format!(
+                "a {size}×{size} map (simulate with the training size), got {:?}",
+                arr.dim()
+            ),
+        ));
+    }
+    Ok(arr.iter().copied().collect())
+}
+
+impl Dataset {
+    /// Load a folder: a simulated dataset (with `albedo/`) or a plain folder of images, with
+    /// masks from `mask/ID.png` when present, else from alpha, else all pixels.
+    pub fn load(dir: &Path, size: usize, transfer: Transfer) -> Result<Self> {
+        if !dir.is_dir() {
+            return Err(Error::input(dir, "a folder of albedo images"));
+        }
+        let image_dir = if dir.join("albedo").is_dir() {
+            dir.join("albedo")
+        } else {
+            dir.to_path_buf()
+        };
+        let files = list_images(&image_dir)?;
+        if files.is_empty() {
+            return Err(Error::input(
+                &image_dir,
+                "at least one .png / .jpg / .jpeg image",
+            ));
+        }
+        let mut items = Vec::with_capacity(files.len());
+        for f in files {
+            let id = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            let (rgb, alpha) = load_albedo(&f, size, transfer)?;
+            let mask_file = dir.join("mask").join(format!("{id}.png"));
+            let mask = if mask_file.is_file() {
+                let dims =
+                    image::image_dimensions(&f).map_err(|e| Error::input(&f, e.to_string()))?;
+                load_mask(&mask_file, size, dims)?
+            } else {
+                alpha.unwrap_or_else(|| vec![1.0; size * size])
+            };
+            let truth_json = dir.join("truth").join(format!("{id}.json"));
+            let truth = if truth_json.is_file() {
+                let text =
+                    std::fs::read_to_string(&truth_json).map_err(|e| Error::io(&truth_json, e))?;
+                let meta: Truth = serde_json::from_str(&text)
+                    .map_err(|e| Error::input(&truth_json, format!("a truth record ({e})")))?;
+                Some(ItemTruth {
+                    fmel: read_map(&dir.join("truth").join(format!("{id}_fmel.npy")), size)?,
+                    fblood: read_map(&dir.join("truth").join(format!("{id}_fblood.npy")), size)?,
+                    meta,
+                })
+            } else {
+                None
+            };
+            items.push(Item {
+                id,
+                rgb,
+                mask,
+                truth,
+            });
+        }
+        Ok(Self { size, items })
+    }
+
+    /// A dataset from in-memory simulated samples, quantised exactly as `simulate` writes them
+    /// (16-bit sRGB) and linearised with `transfer`.
+    pub fn from_samples(samples: Vec<Sample>, size: usize, transfer: Transfer) -> Self {
+        let n = size * size;
+        let items = samples
+            .into_iter()
+            .map(|s| {
+                let mut rgb = vec![0f32; 3 * n];
+                for k in 0..n {
+                    for c in 0..3 {
+                        let enc = (crate::physics::image::linear_to_srgb(s.linear_rgb[k * 3 + c])
+                            * 65535.0)
+                            .round()
+                            / 65535.0;
+                        rgb[c * n + k] = transfer.linearise(enc as f32);
+                    }
+                }
+                let mask = s.mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
+                Item {
+                    id: s.truth.id.clone(),
+                    rgb,
+                    mask,
+                    truth: Some(ItemTruth {
+                        fmel: s.fmel,
+                        fblood: s.fblood,
+                        meta: s.truth,
+                    }),
+                }
+            })
+            .collect();
+        Self { size, items }
+    }
+
+    /// Seeded train / validation split of item indices.
+    pub fn split(&self, val_fraction: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+        let mut idx: Vec<usize> = (0..self.items.len()).collect();
+        idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_5B17));
+        let n_val = ((self.items.len() as f64) * val_fraction).round() as usize;
+        let n_val = n_val.clamp(
+            usize::from(self.items.len() > 1),
+            self.items.len().saturating_sub(1),
+        );
+        let val = idx[..n_val].to_vec();
+        let train = idx[n_val..].to_vec();
+        (train, val)
+    }
+
+    /// Images [B, 3, H, W] (masked pixels zeroed) and masks [B, 1, H, W] of `indices`.
+    pub fn batch(&self, indices: &[usize], device: &Device) -> (Tensor<4>, Tensor<4>) {
+        let (s, b) = (self.size, indices.len());
+        let n = s * s;
+        let mut rgb = Vec::with_capacity(b * 3 * n);
+        let mut mask = Vec::with_capacity(b * n);
+        for &i in indices {
+            let it = &self.items[i];
+            for c in 0..3 {
+                rgb.extend(
+                    it.rgb[c * n..(c + 1) * n]
+                        .iter()
+                        .zip(&it.mask)
+                        .map(|(v, m)| v * m),
+                );
+            }
+            mask.extend_from_slice(&it.mask);
+        }
+        (
+            Tensor::from_data(TensorData::new(rgb, [b, 3, s, s]), device),
+            Tensor::from_data(TensorData::new(mask, [b, 1, s, s]), device),
+        )
+    }
+}

@@ -1,0 +1,210 @@
+//! The encoder: a fully convolutional U-Net predicting per-pixel maps (fmel, fblood logits, and
+//! shading / specular only in a photo scene) plus fully connected heads on the bottleneck for
+//! the 15 light and 2 camera parameters (only for what the scene predicts). Its raw outputs
+//! are mapped to physical quantities by the decoder (PHYSICS.md §2–4: u = 0.01 + 0.99·σ(z),
+//! softmax light weights, T = 4000 + 21000·σ(z), b = 6·σ(z) - 3).
+
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::tensor::activation::relu;
+use burn::tensor::module::interpolate;
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::decoder::DecoderInput;
+use crate::error::{Error, Result};
+use crate::physics::camera::N_CAMERA_PARAMS;
+use crate::physics::light::N_LIGHT_PARAMS;
+use crate::scene::{Mode, Scene, SceneKind};
+
+/// Model size (user-facing TOML).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Filters per U-Net level; the paper uses [32, 64, 128, 256, 512].
+    pub filters: Vec<usize>,
+    /// Hidden width of the light and camera heads.
+    pub head_hidden: usize,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            filters: vec![16, 32, 64],
+            head_hidden: 64,
+        }
+    }
+}
+
+impl ModelConfig {
+    pub fn paper() -> Self {
+        Self {
+            filters: vec![32, 64, 128, 256, 512],
+            head_hidden: 256,
+        }
+    }
+
+    pub fn validate(&self, image_size: usize) -> Result<()> {
+        if self.filters.len() < 2 || self.filters.iter().any(|&f| f == 0) {
+            return Err(Error::invalid(
+                "model.filters",
+                "at least two positive filter counts",
+            ));
+        }
+        let div = 1usize << (self.filters.len() - 1);
+        if image_size % div != 0 {
+            return Err(Error::invalid(
+                "data.size",
+                format!(
+                    "an image size divisible by 2^(levels-1) = {div} for {} U-Net levels, got {image_size}",
+                    self.filters.len()
+                ),
+            ));
+        }
+        if self.head_hidden == 0 {
+            return Err(Error::invalid("model.head_hidden", "a positive width"));
+        }
+        Ok(())
+    }
+
+    /// Build the encoder for a scene.
+    pub fn init(&self, scene: &Scene, device: &Device) -> UNet {
+        let maps = if scene.kind == SceneKind::Photo { 4 } else { 2 };
+        let conv = |i: usize, o: usize| DoubleConv::new(i, o, device);
+        let f = &self.filters;
+        let down: Vec<DoubleConv> = (0..f.len())
+            .map(|l| conv(if l == 0 { 3 } else { f[l - 1] }, f[l]))
+            .collect();
+        let up: Vec<DoubleConv> = (0..f.len() - 1)
+            .rev()
+            .map(|l| conv(f[l + 1] + f[l], f[l]))
+            .collect();
+        let bottleneck = *f.last().expect("validated");
+        let head = |out: usize| Head {
+            fc1: LinearConfig::new(bottleneck, self.head_hidden).init(device),
+            fc2: LinearConfig::new(self.head_hidden, out).init(device),
+        };
+        UNet {
+            down,
+            up,
+            pool: MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init(),
+            out: Conv2dConfig::new([f[0], maps], [1, 1]).init(device),
+            light: (scene.light.mode == Mode::Predicted).then(|| head(N_LIGHT_PARAMS)),
+            camera: (scene.camera.mode == Mode::Predicted).then(|| head(N_CAMERA_PARAMS)),
+        }
+    }
+}
+
+/// (3×3 conv → BatchNorm → ReLU) × 2.
+#[derive(Module, Debug)]
+pub struct DoubleConv {
+    conv1: Conv2d,
+    norm1: BatchNorm,
+    conv2: Conv2d,
+    norm2: BatchNorm,
+}
+
+impl DoubleConv {
+    fn new(input: usize, output: usize, device: &Device) -> Self {
+        let conv = |i, o| {
+            Conv2dConfig::new([i, o], [3, 3])
+                .with_padding(PaddingConfig2d::Same)
+                .init(device)
+        };
+        Self {
+            conv1: conv(input, output),
+            norm1: BatchNormConfig::new(output).init(device),
+            conv2: conv(output, output),
+            norm2: BatchNormConfig::new(output).init(device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = relu(self.norm1.forward(self.conv1.forward(x)));
+        relu(self.norm2.forward(self.conv2.forward(x)))
+    }
+}
+
+/// Global-average-pooled bottleneck → hidden → outputs.
+#[derive(Module, Debug)]
+pub struct Head {
+    fc1: Linear,
+    fc2: Linear,
+}
+
+impl Head {
+    fn forward(&self, pooled: Tensor<2>) -> Tensor<2> {
+        self.fc2.forward(relu(self.fc1.forward(pooled)))
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct UNet {
+    down: Vec<DoubleConv>,
+    up: Vec<DoubleConv>,
+    pool: MaxPool2d,
+    out: Conv2d,
+    light: Option<Head>,
+    camera: Option<Head>,
+}
+
+/// The encoder's raw outputs.
+pub struct EncoderOutput {
+    /// [N, maps, H, W]: fmel, fblood logits (+ shading, specular in a photo scene).
+    pub maps: Tensor<4>,
+    pub light_logits: Option<Tensor<2>>,
+    pub camera_logits: Option<Tensor<2>>,
+}
+
+impl EncoderOutput {
+    /// What the physics decoder consumes.
+    pub fn decoder_input(&self) -> DecoderInput {
+        let [n, c, h, w] = self.maps.dims();
+        let map = |i: usize| self.maps.clone().narrow(1, i, 1).reshape([n, h, w]);
+        DecoderInput {
+            u_mel: DecoderInput::u_from_logits(map(0)),
+            u_blood: DecoderInput::u_from_logits(map(1)),
+            light_logits: self.light_logits.clone(),
+            camera_logits: self.camera_logits.clone(),
+            shading: (c == 4).then(|| map(2)),
+            specular: (c == 4).then(|| map(3)),
+        }
+    }
+}
+
+impl UNet {
+    /// `x`: linear RGB albedo [N, 3, H, W] (masked pixels zero).
+    pub fn forward(&self, x: Tensor<4>) -> EncoderOutput {
+        let mut skips = Vec::with_capacity(self.down.len());
+        let mut h = x;
+        for (l, block) in self.down.iter().enumerate() {
+            if l > 0 {
+                h = self.pool.forward(h);
+            }
+            h = block.forward(h);
+            skips.push(h.clone());
+        }
+        skips.pop();
+        let [n, c, _, _] = h.dims();
+        let pooled = h.clone().mean_dims(&[2, 3]).reshape([n, c]);
+        for block in &self.up {
+            let skip = skips.pop().expect("one skip per up block");
+            let [_, _, sh, sw] = skip.dims();
+            let upsampled = interpolate(
+                h,
+                InterpolateOptions::new(InterpolateMode::Bilinear)
+                    .with_align_corners(false)
+                    .with_output_size([sh, sw]),
+            );
+            h = block.forward(Tensor::cat(vec![upsampled, skip], 1));
+        }
+        EncoderOutput {
+            maps: self.out.forward(h),
+            light_logits: self.light.as_ref().map(|head| head.forward(pooled.clone())),
+            camera_logits: self.camera.as_ref().map(|head| head.forward(pooled)),
+        }
+    }
+}

@@ -1,0 +1,437 @@
+//! `biofacenet simulate`: synthetic UV albedo maps with exact ground truth.
+//!
+//! Each sample draws a Fitzpatrick type (I–VI in equal shares), smooth face-like melanin and
+//! blood fields (low-frequency tone variation, freckles and moles, redder cheeks and lips), an
+//! illuminant (a softmax mixture dominated by A, a daylight D(T) or one of F1..F12) and a camera
+//! (PCA weights b or one of the 28 database cameras), and renders the albedo with the analytic
+//! f64 model on a finer spectral grid than the decoder uses, so a model is never tested on its
+//! own discretisation.
+
+use std::path::Path;
+
+use ndarray::Array2;
+use ndarray_npy::WriteNpyExt;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::io::{StagedDir, write_atomic, write_json};
+use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
+use crate::physics::image::{linear_to_srgb, render_pixel};
+use crate::physics::light::{LightBasis, N_ILLUMINANTS};
+use crate::physics::skin::{FBLOOD_MAX, SkinModel};
+use crate::scene::{FixedCamera, Scene};
+use crate::spectra::{CameraDatabase, Grid};
+
+/// Names of the 14 mixture components, in logit order.
+pub const ILLUMINANT_NAMES: [&str; N_ILLUMINANTS] = [
+    "A", "D", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F10", "F11", "F12",
+];
+
+/// Base melanin fraction ranges per Fitzpatrick type I..VI (within the paper's 1.3–43 %).
+pub const FITZPATRICK_FMEL: [(f64, f64); 6] = [
+    (0.013, 0.03),
+    (0.03, 0.06),
+    (0.06, 0.11),
+    (0.11, 0.18),
+    (0.18, 0.28),
+    (0.28, 0.40),
+];
+pub const FITZPATRICK_NAMES: [&str; 6] = ["I", "II", "III", "IV", "V", "VI"];
+
+/// The Fitzpatrick group (I–II, III–IV, V–VI) of a type 1..=6.
+pub fn fitzpatrick_group(skin_type: u8) -> &'static str {
+    match skin_type {
+        1 | 2 => "I-II",
+        3 | 4 => "III-IV",
+        _ => "V-VI",
+    }
+}
+
+/// The ground truth of one sample (`truth/ID.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Truth {
+    pub id: String,
+    /// Fitzpatrick type 1..=6.
+    pub skin_type: u8,
+    pub fmel_base: f64,
+    pub fblood_base: f64,
+    /// Mixture weights over `ILLUMINANT_NAMES` and the daylight CCT.
+    pub light_weights: Vec<f64>,
+    pub cct_k: f64,
+    /// PCA weights b, when the camera is the PCA model.
+    pub camera_b: Option<[f64; 2]>,
+    /// Database camera name, when a real camera was drawn.
+    pub camera_name: Option<String>,
+}
+
+/// One rendered sample: linear sRGB [H·W·3], maps [H·W], mask [H·W].
+pub struct Sample {
+    pub truth: Truth,
+    pub linear_rgb: Vec<f64>,
+    pub fmel: Vec<f32>,
+    pub fblood: Vec<f32>,
+    pub mask: Vec<bool>,
+}
+
+/// Normal(0, 1) by Box–Muller.
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// A smooth random field with unit-order amplitude: a sum of low-frequency plane waves.
+struct LowFreq {
+    waves: Vec<(f64, f64, f64, f64)>,
+}
+
+impl LowFreq {
+    fn new(rng: &mut ChaCha8Rng, n: usize, max_cycles: f64) -> Self {
+        let waves = (0..n)
+            .map(|_| {
+                let a = normal(rng) / (n as f64).sqrt();
+                let fx = rng.random_range(-max_cycles..max_cycles);
+                let fy = rng.random_range(-max_cycles..max_cycles);
+                (a, fx, fy, rng.random_range(0.0..std::f64::consts::TAU))
+            })
+            .collect();
+        Self { waves }
+    }
+
+    fn at(&self, x: f64, y: f64) -> f64 {
+        self.waves
+            .iter()
+            .map(|&(a, fx, fy, p)| a * (std::f64::consts::TAU * (fx * x + fy * y) + p).cos())
+            .sum()
+    }
+}
+
+fn gauss(dx: f64, dy: f64, sigma: f64) -> f64 {
+    (-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp()
+}
+
+/// The spectral grid simulation renders on: finer than the decoder's step.
+pub fn render_step(decoder_step_nm: u32) -> u32 {
+    if decoder_step_nm >= 10 && Grid::new(decoder_step_nm / 2).is_ok() {
+        decoder_step_nm / 2
+    } else {
+        1
+    }
+}
+
+/// Everything that stays fixed across samples.
+pub struct Simulator {
+    pub size: usize,
+    pub scene: Scene,
+    pub grid: Grid,
+    skin: SkinModel,
+    light: LightBasis,
+    db: CameraDatabase,
+    pca: CameraPca,
+    cmf: Rgb<Vec<f64>>,
+}
+
+impl Simulator {
+    pub fn new(size: usize, scene: &Scene) -> Result<Self> {
+        if !(8..=1024).contains(&size) {
+            return Err(Error::invalid(
+                "size",
+                format!("8..=1024 pixels, got {size}"),
+            ));
+        }
+        let grid = Grid::new(render_step(scene.spectral.step_nm))?;
+        let db = CameraDatabase::load()?;
+        Ok(Self {
+            size,
+            scene: scene.clone(),
+            skin: SkinModel::new(scene.spectral.preset, &grid)?,
+            light: LightBasis::new(&grid)?,
+            pca: CameraPca::compute(&db, PcaVariant::Biofaces)?,
+            cmf: camera::cmf_on_grid(&grid)?,
+            db,
+            grid,
+        })
+    }
+
+    /// Sample `index` of the dataset with `seed` (independent ChaCha stream per sample).
+    pub fn sample(&self, seed: u64, index: usize) -> Result<Sample> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(index as u64);
+        let n = self.size;
+        let skin_type = (index % 6) as u8 + 1;
+        let (lo, hi) = FITZPATRICK_FMEL[skin_type as usize - 1];
+        let fmel_base = rng.random_range(lo..hi);
+        let fblood_base = rng.random_range(0.01..0.03);
+        let tone = LowFreq::new(&mut rng, 6, 2.5);
+        let flush = LowFreq::new(&mut rng, 6, 2.5);
+        // Freckles (more on light skin) and moles, in pixel units.
+        let px = 1.0 / n as f64;
+        let n_freckles = rng.random_range(0..if skin_type <= 2 { 40 } else { 12 });
+        let freckles: Vec<(f64, f64, f64, f64)> = (0..n_freckles)
+            .map(|_| {
+                (
+                    rng.random_range(0.15..0.85),
+                    rng.random_range(0.2..0.8),
+                    rng.random_range(0.6..1.5) * px,
+                    fmel_base * rng.random_range(0.3..1.0),
+                )
+            })
+            .collect();
+        let n_moles = rng.random_range(0..4);
+        let moles: Vec<(f64, f64, f64, f64)> = (0..n_moles)
+            .map(|_| {
+                (
+                    rng.random_range(0.15..0.85),
+                    rng.random_range(0.2..0.85),
+                    rng.random_range(1.0..2.5) * px,
+                    rng.random_range(0.05..0.2),
+                )
+            })
+            .collect();
+        let cheeks = rng.random_range(0.005..0.02);
+        let lips = rng.random_range(0.015..0.03);
+        let jitter = |rng: &mut ChaCha8Rng| rng.random_range(-0.02..0.02);
+        let (cx, cy, rx, ry) = (
+            0.5 + jitter(&mut rng),
+            0.52 + jitter(&mut rng),
+            0.40 + jitter(&mut rng),
+            0.46 + jitter(&mut rng),
+        );
+        let eye_y = 0.42 + jitter(&mut rng);
+
+        let (light_weights, cct_k, e) = self.draw_light(&mut rng)?;
+        let (camera_b, camera_name, s) = self.draw_camera(&mut rng)?;
+        let t = camera::t_matrix(&s, &self.cmf)?;
+
+        let mut fmel = vec![0f32; n * n];
+        let mut fblood = vec![0f32; n * n];
+        let mut mask = vec![false; n * n];
+        let mut linear_rgb = vec![0f64; n * n * 3];
+        for yi in 0..n {
+            for xi in 0..n {
+                let (x, y) = ((xi as f64 + 0.5) * px, (yi as f64 + 0.5) * px);
+                let k = yi * n + xi;
+                let mut m = fmel_base * (0.15 * tone.at(x, y)).exp();
+                for &(fx, fy, s, a) in freckles.iter().chain(&moles) {
+                    m += a * gauss(x - fx, y - fy, s);
+                }
+                let mut b = fblood_base * (0.15 * flush.at(x, y)).exp();
+                b += cheeks * (gauss(x - 0.3, y - 0.62, 0.09) + gauss(x - 0.7, y - 0.62, 0.09));
+                b += lips * (-(((x - 0.5) / 0.12).powi(2) + ((y - 0.8) / 0.035).powi(2))).exp();
+                let (m, b) = (m.clamp(0.001, 0.42), b.clamp(0.002, FBLOOD_MAX - 0.001));
+                fmel[k] = m as f32;
+                fblood[k] = b as f32;
+                let inside = ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) <= 1.0;
+                let eye = |ex: f64| ((x - ex) / 0.07).powi(2) + ((y - eye_y) / 0.035).powi(2) < 1.0;
+                mask[k] = inside && !eye(0.34) && !eye(0.66);
+                if mask[k] {
+                    let p = render_pixel(&self.skin.reflectance(m, b), &e, &s, &t);
+                    linear_rgb[k * 3..k * 3 + 3].copy_from_slice(&p.linear_srgb);
+                }
+            }
+        }
+        let truth = Truth {
+            id: format!("sim_{index:05}"),
+            skin_type,
+            fmel_base,
+            fblood_base,
+            light_weights: light_weights.to_vec(),
+            cct_k,
+            camera_b,
+            camera_name,
+        };
+        Ok(Sample {
+            truth,
+            linear_rgb,
+            fmel,
+            fblood,
+            mask,
+        })
+    }
+
+    /// Render samples 0..count (two at a time on two threads) and hand each, in order, to `f`.
+    pub fn for_each_sample(
+        &self,
+        seed: u64,
+        count: usize,
+        mut f: impl FnMut(Sample) -> Result<()>,
+    ) -> Result<()> {
+        for start in (0..count).step_by(2) {
+            let end = (start + 2).min(count);
+            let samples: Vec<Result<Sample>> = std::thread::scope(|s| {
+                let handles: Vec<_> = (start..end)
+                    .map(|i| s.spawn(move || self.sample(seed, i)))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or_else(|_| {
+                            Err(Error::Internal("simulation thread panicked".into()))
+                        })
+                    })
+                    .collect()
+            });
+            for sample in samples {
+                f(sample?)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn draw_light(&self, rng: &mut ChaCha8Rng) -> Result<([f64; N_ILLUMINANTS], f64, Vec<f64>)> {
+        if let Some(ill) = self.scene.fixed_light()? {
+            let (w, cct) = ill.one_hot();
+            return Ok((w, cct, self.light.mixture(&w, cct)));
+        }
+        let dominant = match rng.random_range(0..3) {
+            0 => 0,
+            1 => 1,
+            _ => rng.random_range(2..N_ILLUMINANTS),
+        };
+        let mut logits: [f64; N_ILLUMINANTS] = std::array::from_fn(|_| 0.5 * normal(rng));
+        logits[dominant] += 3.0;
+        let mx = logits.iter().cloned().fold(f64::MIN, f64::max);
+        let ex = logits.map(|z| (z - mx).exp());
+        let sum: f64 = ex.iter().sum();
+        let w = ex.map(|v| v / sum);
+        let cct = rng.random_range(4000.0..25000.0);
+        Ok((w, cct, self.light.mixture(&w, cct)))
+    }
+
+    fn draw_camera(
+        &self,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Option<[f64; 2]>, Option<String>, Rgb<Vec<f64>>)> {
+        match self.scene.fixed_camera()? {
+            Some(FixedCamera::Named(name)) => {
+                let i = self.db.find(&name)?;
+                Ok((
+                    None,
+                    Some(self.db.names[i].clone()),
+                    camera::named_sensitivities(&self.db, i, &self.grid, true),
+                ))
+            }
+            Some(FixedCamera::Pca(b)) => Ok((Some(b), None, self.pca.sensitivities(b, &self.grid))),
+            None if rng.random_bool(0.5) => {
+                let b = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
+                Ok((Some(b), None, self.pca.sensitivities(b, &self.grid)))
+            }
+            None => {
+                let i = rng.random_range(0..self.db.names.len());
+                Ok((
+                    None,
+                    Some(self.db.names[i].clone()),
+                    camera::named_sensitivities(&self.db, i, &self.grid, true),
+                ))
+            }
+        }
+    }
+}
+
+/// 16-bit sRGB-encoded RGB PNG bytes of linear values [H·W·3].
+pub fn encode_png16(linear_rgb: &[f64], size: usize) -> Result<Vec<u8>> {
+    let data: Vec<u16> = linear_rgb
+        .iter()
+        .map(|&v| (linear_to_srgb(v) * 65535.0).round() as u16)
+        .collect();
+    let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(size as u32, size as u32, data)
+        .ok_or_else(|| Error::Internal("image buffer size".into()))?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::Internal(e.to_string()))?;
+    Ok(bytes)
+}
+
+fn encode_mask(mask: &[bool], size: usize) -> Result<Vec<u8>> {
+    let data: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    let img = image::GrayImage::from_raw(size as u32, size as u32, data)
+        .ok_or_else(|| Error::Internal("mask size".into()))?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::Internal(e.to_string()))?;
+    Ok(bytes)
+}
+
+/// f32 .npy bytes of an [H, W] map.
+pub fn encode_npy(map: &[f32], size: usize) -> Result<Vec<u8>> {
+    let arr = Array2::from_shape_vec((size, size), map.to_vec())
+        .map_err(|e| Error::Internal(e.to_string()))?;
+    let mut bytes = Vec::new();
+    arr.write_npy(&mut bytes)
+        .map_err(|e| Error::Internal(e.to_string()))?;
+    Ok(bytes)
+}
+
+/// Options of `biofacenet simulate`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimulateOptions {
+    pub count: usize,
+    pub size: usize,
+    pub seed: u64,
+    pub force: bool,
+    pub progress: bool,
+}
+
+/// Write a simulated dataset to `out` (built aside and moved into place when complete).
+pub fn simulate(out: &Path, scene: &Scene, opts: &SimulateOptions) -> Result<Vec<Truth>> {
+    if opts.count == 0 {
+        return Err(Error::invalid("count", "at least 1 sample"));
+    }
+    let sim = Simulator::new(opts.size, scene)?;
+    let staged = StagedDir::new(out, opts.force)?;
+    let root = staged.path().to_path_buf();
+    for sub in ["albedo", "truth", "mask"] {
+        std::fs::create_dir_all(root.join(sub)).map_err(|e| Error::io(root.join(sub), e))?;
+    }
+    let bar = crate::progress::bar(opts.count as u64, "simulate", opts.progress);
+    let mut truths = Vec::with_capacity(opts.count);
+    // Order and content depend only on the seed, not on the threads.
+    sim.for_each_sample(opts.seed, opts.count, |sample| {
+        let id = &sample.truth.id;
+        write_atomic(
+            &root.join("albedo").join(format!("{id}.png")),
+            &encode_png16(&sample.linear_rgb, opts.size)?,
+        )?;
+        write_atomic(
+            &root.join("mask").join(format!("{id}.png")),
+            &encode_mask(&sample.mask, opts.size)?,
+        )?;
+        write_atomic(
+            &root.join("truth").join(format!("{id}_fmel.npy")),
+            &encode_npy(&sample.fmel, opts.size)?,
+        )?;
+        write_atomic(
+            &root.join("truth").join(format!("{id}_fblood.npy")),
+            &encode_npy(&sample.fblood, opts.size)?,
+        )?;
+        write_json(
+            &root.join("truth").join(format!("{id}.json")),
+            &sample.truth,
+        )?;
+        truths.push(sample.truth);
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let manifest = serde_json::json!({
+        "command": "simulate",
+        "versions": crate::io::versions(),
+        "options": opts,
+        "scene": scene,
+        "render_step_nm": sim.grid.step_nm(),
+        "encoding": "sRGB (IEC 61966-2-1), 16-bit PNG; linear sRGB in the decoder's scale (a perfect white reflector has Y = 0.3425)",
+        "illuminant_names": ILLUMINANT_NAMES,
+        "samples": truths.iter().map(|t| serde_json::json!({"id": t.id, "skin_type": FITZPATRICK_NAMES[t.skin_type as usize - 1]})).collect::<Vec<_>>(),
+    });
+    write_json(&root.join("manifest.json"), &manifest)?;
+    staged.finish()?;
+    Ok(truths)
+}

@@ -1,0 +1,635 @@
+//! `biofacenet train`: the autoencoder (U-Net encoder + fixed physics decoder), Adam, per-epoch
+//! metrics, atomic checkpoints and exact resume.
+//!
+//! Loss = w_appearance · Σ_masked (decoded − input)² (linear RGB in [0, 1], summed over the
+//! masked pixels and 3 channels of each image, averaged over the batch: the scale the paper's
+//! w1 = 1e-3 is applied to here) + w_camera_prior · ‖b‖² (averaged over the batch)
+//! [+ w_specular · Σ|specular| in a photo scene].
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::store::ModuleRecord;
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::backend::Backend;
+use crate::data::{Dataset, Transfer};
+use crate::decoder::{Decoder, DecoderOutput, to_vec};
+use crate::error::{Error, Result};
+use crate::io::{write_atomic, write_json};
+use crate::model::{ModelConfig, UNet};
+use crate::scene::Scene;
+use crate::simulate::{Simulator, fitzpatrick_group};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DataConfig {
+    /// Image side the albedos are resized to.
+    pub size: usize,
+    /// Number of albedos `train` simulates when no `--data` is given.
+    pub simulate_count: usize,
+    pub val_fraction: f64,
+    pub transfer: Transfer,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        Self {
+            size: 64,
+            simulate_count: 600,
+            val_fraction: 0.2,
+            transfer: Transfer::Srgb,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimConfig {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub w_appearance: f64,
+    pub w_camera_prior: f64,
+    pub w_specular: f64,
+}
+
+impl Default for OptimConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 30,
+            batch_size: 16,
+            lr: 1e-3,
+            w_appearance: 1e-3,
+            w_camera_prior: 1e-4,
+            w_specular: 1e-5,
+        }
+    }
+}
+
+/// Everything a training run depends on (`configs/*.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub seed: u64,
+    pub data: DataConfig,
+    pub model: ModelConfig,
+    pub train: OptimConfig,
+    pub scene: Scene,
+}
+
+impl TrainConfig {
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
+        let cfg: TrainConfig = toml::from_str(text).map_err(|e| Error::Config {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|e| Error::Config {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml(&text, path)
+    }
+
+    /// `configs/default.toml`, embedded so `train` runs from any directory.
+    pub fn embedded_default() -> Result<Self> {
+        Self::from_toml(
+            include_str!("../configs/default.toml"),
+            Path::new("configs/default.toml (embedded)"),
+        )
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.scene.validate()?;
+        self.model.validate(self.data.size)?;
+        let t = &self.train;
+        if t.epochs == 0 || t.batch_size == 0 {
+            return Err(Error::invalid(
+                "train.epochs / train.batch_size",
+                "positive integers",
+            ));
+        }
+        if !(t.lr.is_finite() && t.lr > 0.0) {
+            return Err(Error::invalid(
+                "train.lr",
+                format!("a positive learning rate, got {}", t.lr),
+            ));
+        }
+        for (name, w) in [
+            ("train.w_appearance", t.w_appearance),
+            ("train.w_camera_prior", t.w_camera_prior),
+            ("train.w_specular", t.w_specular),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Error::invalid(
+                    name,
+                    format!("a non-negative weight, got {w}"),
+                ));
+            }
+        }
+        if !(0.0..1.0).contains(&self.data.val_fraction) {
+            return Err(Error::invalid(
+                "data.val_fraction",
+                format!("a fraction in [0, 1), got {}", self.data.val_fraction),
+            ));
+        }
+        if self.data.simulate_count < 2 {
+            return Err(Error::invalid("data.simulate_count", "at least 2"));
+        }
+        Ok(())
+    }
+
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| Error::Internal(e.to_string()))
+    }
+}
+
+/// The loss terms of one batch.
+pub struct Loss {
+    pub total: Tensor<1>,
+    pub appearance: Tensor<1>,
+}
+
+pub fn loss(
+    cfg: &OptimConfig,
+    decoded: &DecoderOutput,
+    target: Tensor<4>,
+    mask: Tensor<4>,
+) -> Loss {
+    let n = target.dims()[0] as f64;
+    let diff = (decoded.linear_srgb.clone() - target) * mask;
+    let appearance = diff.powi_scalar(2).sum().div_scalar(n);
+    let mut total = appearance.clone().mul_scalar(cfg.w_appearance);
+    if let Some(b) = &decoded.b {
+        total = total
+            + b.clone()
+                .powi_scalar(2)
+                .sum()
+                .div_scalar(n)
+                .mul_scalar(cfg.w_camera_prior);
+    }
+    if let Some(s) = &decoded.specular {
+        total = total
+            + s.clone()
+                .abs()
+                .sum()
+                .div_scalar(n)
+                .mul_scalar(cfg.w_specular);
+    }
+    Loss { total, appearance }
+}
+
+/// Streaming Pearson correlation and mean absolute error.
+#[derive(Debug, Clone, Default)]
+pub struct Agreement {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    syy: f64,
+    sxy: f64,
+    sae: f64,
+}
+
+impl Agreement {
+    pub fn add(&mut self, pred: f64, truth: f64) {
+        self.n += 1.0;
+        self.sx += pred;
+        self.sy += truth;
+        self.sxx += pred * pred;
+        self.syy += truth * truth;
+        self.sxy += pred * truth;
+        self.sae += (pred - truth).abs();
+    }
+
+    pub fn mae(&self) -> f64 {
+        self.sae / self.n
+    }
+
+    pub fn pearson(&self) -> f64 {
+        let cov = self.sxy - self.sx * self.sy / self.n;
+        let vx = self.sxx - self.sx * self.sx / self.n;
+        let vy = self.syy - self.sy * self.sy / self.n;
+        cov / (vx * vy).sqrt()
+    }
+
+    pub fn count(&self) -> usize {
+        self.n as usize
+    }
+}
+
+/// Validation metrics (with ground truth where the data has it).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Metrics {
+    pub loss: f64,
+    pub appearance: f64,
+    /// Reconstruction PSNR in linear RGB over masked pixels (peak 1).
+    pub psnr_db: f64,
+    pub fmel_mae: Option<f64>,
+    pub fmel_r: Option<f64>,
+    pub fblood_mae: Option<f64>,
+    pub fblood_r: Option<f64>,
+    /// |CCT error| (K) over images whose dominant true illuminant is daylight.
+    pub cct_mae_k: Option<f64>,
+    /// Mean |b error| over images rendered with the PCA camera.
+    pub camera_b_mae: Option<f64>,
+    /// Per Fitzpatrick group: (group, fmel MAE, fmel r, fblood MAE, fblood r, pixels).
+    pub groups: Vec<(String, f64, f64, f64, f64, usize)>,
+}
+
+/// Evaluate `model` on `indices` of `data` (inference mode, plain device).
+pub fn evaluate(
+    model: &UNet,
+    decoder: &Decoder,
+    cfg: &OptimConfig,
+    data: &Dataset,
+    indices: &[usize],
+    device: &Device,
+) -> Result<Metrics> {
+    let model = model.valid();
+    let mut m = Metrics::default();
+    let (mut fmel, mut fblood) = (Agreement::default(), Agreement::default());
+    let mut groups: Vec<(String, Agreement, Agreement)> = ["I-II", "III-IV", "V-VI"]
+        .iter()
+        .map(|g| (g.to_string(), Agreement::default(), Agreement::default()))
+        .collect();
+    let (mut sq, mut count) = (0.0f64, 0.0f64);
+    let (mut cct_err, mut cct_n, mut b_err, mut b_n) = (0.0, 0.0, 0.0, 0.0);
+    let (mut loss_sum, mut app_sum) = (0.0, 0.0);
+    let n_px = data.size * data.size;
+    for chunk in indices.chunks(cfg.batch_size.max(1)) {
+        let (x, mask) = data.batch(chunk, device);
+        let enc = model.forward(x.clone());
+        let dec = decoder.forward(enc.decoder_input())?;
+        let l = loss(cfg, &dec, x.clone(), mask.clone());
+        loss_sum += to_vec(l.total)[0] as f64 * chunk.len() as f64;
+        app_sum += to_vec(l.appearance)[0] as f64 * chunk.len() as f64;
+        let pred = to_vec(dec.linear_srgb);
+        let xs = to_vec(x);
+        let pm = to_vec(dec.fmel);
+        let pb = to_vec(dec.fblood);
+        let cct = dec.cct.map(to_vec);
+        let b = dec.b.map(to_vec);
+        for (j, &i) in chunk.iter().enumerate() {
+            let item = &data.items[i];
+            for k in 0..n_px {
+                if item.mask[k] > 0.5 {
+                    for c in 0..3 {
+                        let e = pred[(j * 3 + c) * n_px + k] - xs[(j * 3 + c) * n_px + k];
+                        sq += (e * e) as f64;
+                        count += 1.0;
+                    }
+                }
+            }
+            if let Some(t) = &item.truth {
+                let g = groups
+                    .iter_mut()
+                    .find(|g| g.0 == fitzpatrick_group(t.meta.skin_type))
+                    .expect("three groups");
+                for k in 0..n_px {
+                    if item.mask[k] > 0.5 {
+                        let (a, b) = (pm[j * n_px + k] as f64, t.fmel[k] as f64);
+                        fmel.add(a, b);
+                        g.1.add(a, b);
+                        let (a, b) = (pb[j * n_px + k] as f64, t.fblood[k] as f64);
+                        fblood.add(a, b);
+                        g.2.add(a, b);
+                    }
+                }
+                let dominant = t
+                    .meta
+                    .light_weights
+                    .iter()
+                    .enumerate()
+                    .max_by(|a, b| a.1.total_cmp(b.1))
+                    .map(|(i, _)| i);
+                if let (Some(c), Some(1)) = (&cct, dominant) {
+                    cct_err += (c[j] as f64 - t.meta.cct_k).abs();
+                    cct_n += 1.0;
+                }
+                if let (Some(bp), Some(bt)) = (&b, t.meta.camera_b) {
+                    b_err += ((bp[j * 2] as f64 - bt[0]).abs()
+                        + (bp[j * 2 + 1] as f64 - bt[1]).abs())
+                        / 2.0;
+                    b_n += 1.0;
+                }
+            }
+        }
+    }
+    let n = indices.len().max(1) as f64;
+    m.loss = loss_sum / n;
+    m.appearance = app_sum / n;
+    m.psnr_db = 10.0 * (1.0 / (sq / count.max(1.0))).log10();
+    if fmel.count() > 1 {
+        m.fmel_mae = Some(fmel.mae());
+        m.fmel_r = Some(fmel.pearson());
+        m.fblood_mae = Some(fblood.mae());
+        m.fblood_r = Some(fblood.pearson());
+        m.groups = groups
+            .into_iter()
+            .filter(|g| g.1.count() > 1)
+            .map(|(name, a, b)| (name, a.mae(), a.pearson(), b.mae(), b.pearson(), a.count()))
+            .collect();
+    }
+    m.cct_mae_k = (cct_n > 0.0).then(|| cct_err / cct_n);
+    m.camera_b_mae = (b_n > 0.0).then(|| b_err / b_n);
+    Ok(m)
+}
+
+/// Where a run keeps its files.
+pub struct RunPaths {
+    pub root: PathBuf,
+}
+
+impl RunPaths {
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+    pub fn state(&self) -> PathBuf {
+        self.root.join("checkpoint").join("state.json")
+    }
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.csv")
+    }
+    pub fn best_model(&self) -> PathBuf {
+        self.root.join("best").join("model.bpk")
+    }
+}
+
+/// The last completed epoch, as `checkpoint/state.json` records it (written after the files
+/// it names, so it always points at complete files).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CheckpointState {
+    pub epoch: usize,
+    pub model_file: String,
+    pub optim_file: String,
+    pub best_val_loss: f64,
+    pub best_epoch: usize,
+    pub metrics_rows: Vec<String>,
+}
+
+pub const METRICS_HEADER: &str = "epoch,train_loss,val_loss,val_psnr_db,fmel_mae,fmel_r,fblood_mae,fblood_r,cct_mae_k,camera_b_mae,seconds";
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x:.6}"))
+}
+
+/// Options of `biofacenet train`.
+pub struct TrainOptions {
+    pub config: TrainConfig,
+    pub data: Option<PathBuf>,
+    pub out: PathBuf,
+    pub resume: bool,
+    pub force: bool,
+    pub backend: Backend,
+    pub progress: bool,
+    /// Stop after this many epochs of this invocation (to test resume); None = run to the end.
+    pub stop_after: Option<usize>,
+}
+
+/// The dataset a run trains on: `--data`, or the config's simulated default.
+pub fn training_data(cfg: &TrainConfig, data: Option<&Path>, progress: bool) -> Result<Dataset> {
+    match data {
+        Some(dir) => Dataset::load(dir, cfg.data.size, cfg.data.transfer),
+        None => {
+            let sim = Simulator::new(cfg.data.size, &cfg.scene)?;
+            let bar = crate::progress::bar(cfg.data.simulate_count as u64, "simulate", progress);
+            let mut samples = Vec::with_capacity(cfg.data.simulate_count);
+            sim.for_each_sample(cfg.seed, cfg.data.simulate_count, |s| {
+                samples.push(s);
+                bar.inc(1);
+                Ok(())
+            })?;
+            bar.finish_and_clear();
+            Ok(Dataset::from_samples(
+                samples,
+                cfg.data.size,
+                cfg.data.transfer,
+            ))
+        }
+    }
+}
+
+fn record_bytes(model: &UNet) -> Result<Vec<u8>> {
+    let bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| Error::Internal(format!("serialising the model: {e}")))?;
+    Ok(bytes.to_vec())
+}
+
+/// Load a model's parameters from a burnpack file into a freshly built model.
+pub fn load_model(cfg: &TrainConfig, path: &Path, device: &Device) -> Result<UNet> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let record = ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+        .map_err(|e| Error::input(path, format!("a burnpack model record ({e})")))?;
+    cfg.model
+        .init(&cfg.scene, device)
+        .try_load_record(record)
+        .map_err(|e| {
+            Error::input(
+                path,
+                format!("a checkpoint of this model configuration ({e})"),
+            )
+        })
+}
+
+/// Train (or resume) a run. Returns the final validation metrics.
+pub fn train(opts: &TrainOptions) -> Result<Metrics> {
+    let paths = RunPaths {
+        root: opts.out.clone(),
+    };
+    let cfg = if opts.resume {
+        let saved = TrainConfig::load(&paths.config())?;
+        if saved != opts.config {
+            // The run's own config wins on resume; a different one on the command line is an error.
+            return Err(Error::invalid(
+                "config",
+                format!(
+                    "the config the run was started with ({}); omit --config to resume",
+                    paths.config().display()
+                ),
+            ));
+        }
+        saved
+    } else {
+        crate::io::check_output_dir(&opts.out, opts.force)?;
+        if opts.out.exists() && opts.force {
+            std::fs::remove_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+        }
+        opts.config.clone()
+    };
+    cfg.validate()?;
+    let data = training_data(&cfg, opts.data.as_deref(), opts.progress)?;
+    let (train_idx, val_idx) = data.split(cfg.data.val_fraction, cfg.seed);
+    if train_idx.is_empty() {
+        return Err(Error::invalid(
+            "data",
+            "at least one training image after the validation split",
+        ));
+    }
+    let device = opts.backend.autodiff_device()?;
+    let plain = opts.backend.device()?;
+    device.seed(cfg.seed);
+    let decoder = Decoder::new(&cfg.scene, &device)?;
+    let val_decoder = Decoder::new(&cfg.scene, &plain)?;
+
+    for dir in ["checkpoint", "best"] {
+        std::fs::create_dir_all(paths.root.join(dir))
+            .map_err(|e| Error::io(paths.root.join(dir), e))?;
+    }
+    let mut model = cfg.model.init(&cfg.scene, &device);
+    let mut optim = AdamConfig::new().init();
+    let mut state = CheckpointState {
+        epoch: 0,
+        model_file: String::new(),
+        optim_file: String::new(),
+        best_val_loss: f64::INFINITY,
+        best_epoch: 0,
+        metrics_rows: Vec::new(),
+    };
+    if opts.resume && paths.state().is_file() {
+        let text =
+            std::fs::read_to_string(paths.state()).map_err(|e| Error::io(paths.state(), e))?;
+        state = serde_json::from_str(&text)
+            .map_err(|e| Error::input(paths.state(), format!("a checkpoint state ({e})")))?;
+        let ckpt = paths.root.join("checkpoint");
+        model = load_model(&cfg, &ckpt.join(&state.model_file), &device)?;
+        let optim_path = ckpt.join(&state.optim_file);
+        let bytes = std::fs::read(&optim_path).map_err(|e| Error::io(&optim_path, e))?;
+        let record =
+            burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| Error::input(&optim_path, format!("an optimizer record ({e})")))?;
+        optim = optim.load_record(record);
+    } else {
+        write_atomic(&paths.config(), cfg.to_toml()?.as_bytes())?;
+        write_json(
+            &paths.root.join("run.json"),
+            &serde_json::json!({ "versions": crate::io::versions(), "seed": cfg.seed, "backend": opts.backend,
+                                 "data": opts.data.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated (config data.simulate_count, seed)".into()),
+                                 "train_images": train_idx.len(), "val_images": val_idx.len() }),
+        )?;
+    }
+
+    let mut last = Metrics::default();
+    let steps_per_epoch = train_idx.len().div_ceil(cfg.train.batch_size);
+    let mut epochs_run = 0;
+    for epoch in state.epoch + 1..=cfg.train.epochs {
+        if opts.stop_after.is_some_and(|k| epochs_run >= k) {
+            break;
+        }
+        let started = std::time::Instant::now();
+        let mut order = train_idx.clone();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+            cfg.seed.wrapping_add(epoch as u64),
+        ));
+        let bar = crate::progress::bar(
+            steps_per_epoch as u64,
+            &format!("epoch {epoch}/{}", cfg.train.epochs),
+            opts.progress,
+        );
+        let mut train_loss = 0.0;
+        for (step, batch) in order.chunks(cfg.train.batch_size).enumerate() {
+            let (x, mask) = data.batch(batch, &device);
+            let enc = model.forward(x.clone());
+            let dec = decoder.forward(enc.decoder_input())?;
+            let l = loss(&cfg.train, &dec, x, mask);
+            let value = to_vec(l.total.clone())[0] as f64;
+            if !value.is_finite() {
+                return Err(Error::Diverged(format!(
+                    "training diverged: loss is {value} at epoch {epoch}, step {}; the last good checkpoint (epoch {}) is kept in {}",
+                    step + 1,
+                    state.epoch,
+                    paths.root.join("checkpoint").display()
+                )));
+            }
+            train_loss += value * batch.len() as f64;
+            let grads = GradientsParams::from_grads(l.total.backward(), &model);
+            model = optim.step(cfg.train.lr, model, grads);
+            bar.set_message(format!("loss {value:.5}"));
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        train_loss /= train_idx.len() as f64;
+        let m = evaluate(
+            &model,
+            &val_decoder,
+            &cfg.train,
+            &data,
+            if val_idx.is_empty() {
+                &train_idx
+            } else {
+                &val_idx
+            },
+            &plain,
+        )?;
+        let row = format!(
+            "{epoch},{train_loss:.6},{:.6},{:.3},{},{},{},{},{},{},{:.1}",
+            m.loss,
+            m.psnr_db,
+            opt(m.fmel_mae),
+            opt(m.fmel_r),
+            opt(m.fblood_mae),
+            opt(m.fblood_r),
+            opt(m.cct_mae_k),
+            opt(m.camera_b_mae),
+            started.elapsed().as_secs_f64()
+        );
+        if opts.progress {
+            eprintln!("{row}");
+        }
+        // Checkpoint: new files first, then the state that names them, then remove the old ones.
+        let ckpt = paths.root.join("checkpoint");
+        let (model_file, optim_file) = (
+            format!("model-e{epoch:04}.bpk"),
+            format!("optim-e{epoch:04}.bpk"),
+        );
+        let model_bytes = record_bytes(&model)?;
+        write_atomic(&ckpt.join(&model_file), &model_bytes)?;
+        let optim_bytes = optim
+            .to_record()
+            .into_bytes()
+            .map_err(|e| Error::Internal(format!("serialising the optimizer: {e}")))?;
+        write_atomic(&ckpt.join(&optim_file), &optim_bytes)?;
+        if m.loss.is_finite() && m.loss < state.best_val_loss {
+            write_atomic(&paths.best_model(), &model_bytes)?;
+            state.best_val_loss = m.loss;
+            state.best_epoch = epoch;
+            write_json(
+                &paths.root.join("best").join("metrics.json"),
+                &serde_json::json!({ "epoch": epoch, "metrics": m }),
+            )?;
+        }
+        let (old_model, old_optim) = (state.model_file.clone(), state.optim_file.clone());
+        state.epoch = epoch;
+        state.model_file = model_file;
+        state.optim_file = optim_file;
+        state.metrics_rows.push(row);
+        let csv = std::iter::once(METRICS_HEADER.to_string())
+            .chain(state.metrics_rows.iter().cloned())
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n";
+        write_atomic(&paths.metrics(), csv.as_bytes())?;
+        write_json(&paths.state(), &state)?;
+        for old in [old_model, old_optim] {
+            if !old.is_empty() {
+                let _ = std::fs::remove_file(ckpt.join(old));
+            }
+        }
+        last = m;
+        epochs_run += 1;
+    }
+    Ok(last)
+}
