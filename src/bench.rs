@@ -122,3 +122,178 @@ pub fn lut_table_markdown(rows: &[LutRow]) -> String {
     }
     s
 }
+
+/// Time of one training step (forward, decoder, loss, backward, Adam) per model size.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StepRow {
+    pub model: String,
+    pub filters: Vec<usize>,
+    pub parameters: usize,
+    pub image_size: usize,
+    pub batch: usize,
+    pub step_ms: f64,
+    pub first_loss: f64,
+    pub last_loss: f64,
+}
+
+/// Median step time of the default and the paper-size encoder on a fixed simulated batch.
+pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
+    use burn::module::Module;
+    use burn::optim::{AdamConfig, GradientsParams};
+
+    use crate::model::ModelConfig;
+    use crate::train::{OptimConfig, loss};
+
+    let (size, batch) = (64, 16);
+    let steps = if quick { 3 } else { 6 };
+    let scene = Scene::default();
+    let sim = crate::simulate::Simulator::new(size, &scene)?;
+    let samples = (0..batch)
+        .map(|i| sim.sample(7, i))
+        .collect::<Result<Vec<_>>>()?;
+    let data = crate::data::Dataset::from_samples(samples, size, Default::default());
+    let mut rows = Vec::new();
+    for (name, cfg) in [
+        ("default", ModelConfig::default()),
+        ("paper", ModelConfig::paper()),
+    ] {
+        let device = backend.autodiff_device()?;
+        device.seed(1);
+        let mut model = cfg.init(&scene, &device);
+        let parameters = model.num_params();
+        let decoder = Decoder::new(&scene, &device)?;
+        let mut optim = AdamConfig::new().init();
+        let ocfg = OptimConfig::default();
+        let (x, mask) = data.batch(&(0..batch).collect::<Vec<_>>(), &device);
+        let mut times = Vec::new();
+        let mut losses = Vec::new();
+        for _ in 0..=steps {
+            let t = Instant::now();
+            let enc = model.forward(x.clone());
+            let l = loss(
+                &ocfg,
+                &decoder.forward(enc.decoder_input())?,
+                x.clone(),
+                mask.clone(),
+            );
+            losses.push(to_vec(l.total.clone())[0] as f64);
+            let grads = GradientsParams::from_grads(l.total.backward(), &model);
+            model = optim.step(ocfg.lr, model, grads);
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        times.remove(0); // warm-up
+        rows.push(StepRow {
+            model: name.into(),
+            filters: cfg.filters.clone(),
+            parameters,
+            image_size: size,
+            batch,
+            step_ms: median(times),
+            first_loss: losses[0],
+            last_loss: *losses.last().expect("steps"),
+        });
+    }
+    Ok(rows)
+}
+
+pub fn steps_table_markdown(rows: &[StepRow]) -> String {
+    let mut s = String::from(
+        "| model | filters | parameters | batch × size | ms / step | loss first → last |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {:?} | {} | {} × {}² | {:.0} | {:.4} → {:.4} |\n",
+            r.model,
+            r.filters,
+            r.parameters,
+            r.batch,
+            r.image_size,
+            r.step_ms,
+            r.first_loss,
+            r.last_loss
+        );
+    }
+    s
+}
+
+/// Recovering the maps of one simulated albedo by optimising its per-pixel logits directly
+/// (Adam on the logits, no encoder), with the light and camera known: shows whether the decoder
+/// and the simulated data let fmel and fblood be identified at all, separate from how well an
+/// encoder learns the inverse. Returns (step, SSE, fmel r, fblood r, fblood MAE) every 100 steps.
+pub fn direct_fit(steps: usize) -> Result<Vec<(usize, f64, f64, f64, f64)>> {
+    use crate::decoder::DecoderInput;
+    use crate::train::Agreement;
+
+    let scene = Scene::from_toml(
+        "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n",
+        std::path::Path::new("direct-fit scene"),
+    )?;
+    let size = 64;
+    let sim = crate::simulate::Simulator::new(size, &scene)?;
+    let data =
+        crate::data::Dataset::from_samples(vec![sim.sample(42, 1)?], size, Default::default());
+    let item = &data.items[0];
+    let truth = item
+        .truth
+        .as_ref()
+        .ok_or_else(|| crate::error::Error::Internal("simulated truth".into()))?;
+    let device = Backend::Flex.autodiff_device()?;
+    let decoder = Decoder::new(&scene, &device)?;
+    let (x, mask) = data.batch(&[0], &device);
+    let mut z = [
+        Tensor::<3>::zeros([1, size, size], &device),
+        Tensor::<3>::zeros([1, size, size], &device),
+    ];
+    let mut m = [z[0].zeros_like(), z[0].zeros_like()];
+    let mut v = [z[0].zeros_like(), z[0].zeros_like()];
+    let (lr, b1, b2): (f64, f64, f64) = (0.05, 0.9, 0.999);
+    let mut out = Vec::new();
+    for it in 1..=steps {
+        let leaves = [
+            z[0].clone().detach().require_grad(),
+            z[1].clone().detach().require_grad(),
+        ];
+        let dec = decoder.forward(DecoderInput {
+            u_mel: DecoderInput::u_from_logits(leaves[0].clone()),
+            u_blood: DecoderInput::u_from_logits(leaves[1].clone()),
+            light_logits: None,
+            camera_logits: None,
+            shading: None,
+            specular: None,
+        })?;
+        let (fmel, fblood) = (dec.fmel.clone(), dec.fblood.clone());
+        let sse = ((dec.linear_srgb - x.clone()) * mask.clone())
+            .powi_scalar(2)
+            .sum();
+        let grads = sse.backward();
+        for k in 0..2 {
+            let g = leaves[k]
+                .grad(&grads)
+                .ok_or_else(|| crate::error::Error::Internal("gradient".into()))?;
+            let g = Tensor::<3>::from_data(g.into_data(), &device);
+            m[k] = m[k].clone().mul_scalar(b1) + g.clone().mul_scalar(1.0 - b1);
+            v[k] = v[k].clone().mul_scalar(b2) + g.powi_scalar(2).mul_scalar(1.0 - b2);
+            let (c1, c2) = (1.0 - b1.powi(it as i32), 1.0 - b2.powi(it as i32));
+            let step = m[k].clone().div_scalar(c1) / (v[k].clone().div_scalar(c2).sqrt() + 1e-8);
+            z[k] = z[k].clone().detach() - step.mul_scalar(lr);
+        }
+        if it % 100 == 0 {
+            let (pm, pb) = (to_vec(fmel), to_vec(fblood));
+            let (mut am, mut ab) = (Agreement::default(), Agreement::default());
+            for k in 0..size * size {
+                if item.mask[k] > 0.5 {
+                    am.add(pm[k] as f64, truth.fmel[k] as f64);
+                    ab.add(pb[k] as f64, truth.fblood[k] as f64);
+                }
+            }
+            out.push((
+                it,
+                to_vec(sse)[0] as f64,
+                am.pearson(),
+                ab.pearson(),
+                ab.mae(),
+            ));
+        }
+    }
+    Ok(out)
+}

@@ -78,9 +78,33 @@ pub enum Command {
         #[arg(long)]
         last: bool,
     },
+    /// Decompose albedo image(s) into melanin / blood maps, light and camera.
+    Decompose {
+        /// A training run folder.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// An image file, or a folder of them (a simulated dataset's albedo/ is found).
+        #[arg(long)]
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Export a run's best model to safetensors (PyTorch names and layout).
+    Export {
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Default: RUN/model.safetensors.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        force: bool,
+    },
     /// Measure accuracy against time for the decoder's knobs.
     Bench {
-        /// Which benchmark: `lut` (table size vs analytic reflectance).
+        /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
+        /// size) or `direct-fit` (per-pixel optimisation of one image's maps, no encoder).
         #[arg(long, default_value = "lut")]
         only: String,
         /// Fewer repetitions.
@@ -262,13 +286,74 @@ pub fn run(cli: Cli) -> Result<()> {
             let m = crate::evaluate::evaluate_run(&checkpoint, &data, last, cli.backend)?;
             print_json(&serde_json::to_value(m).map_err(|e| Error::Internal(e.to_string()))?)
         }
+        Command::Decompose {
+            checkpoint,
+            input,
+            out,
+            force,
+        } => {
+            let n = crate::decompose::decompose(
+                &checkpoint,
+                &input,
+                &out,
+                force,
+                cli.backend,
+                is_tty(),
+            )?;
+            eprintln!("decomposed {n} image(s) into {}", out.display());
+            Ok(())
+        }
+        Command::Export {
+            checkpoint,
+            out,
+            force,
+        } => {
+            let out = out.unwrap_or_else(|| checkpoint.join("model.safetensors"));
+            if out.exists() && !force {
+                return Err(Error::invalid(
+                    "out",
+                    format!(
+                        "a new file: {} exists (use --force to replace it)",
+                        out.display()
+                    ),
+                ));
+            }
+            let paths = crate::train::RunPaths {
+                root: checkpoint.clone(),
+            };
+            let cfg = crate::train::TrainConfig::load(&paths.config())?;
+            let model =
+                crate::train::load_model(&cfg, &paths.best_model(), &cli.backend.device()?)?;
+            crate::export::export(&model, &cfg, &out)?;
+            eprintln!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Bench { only, quick } => match only.as_str() {
             "lut" => {
                 let rows = crate::bench::lut_vs_analytic(cli.backend, quick)?;
                 print!("{}", crate::bench::lut_table_markdown(&rows));
                 Ok(())
             }
-            other => Err(Error::invalid("only", format!("`lut`, got `{other}`"))),
+            "train" => {
+                let rows = crate::bench::train_steps(cli.backend, quick)?;
+                print!("{}", crate::bench::steps_table_markdown(&rows));
+                Ok(())
+            }
+            "direct-fit" => {
+                println!(
+                    "| step | SSE (one 64² image) | fmel r | fblood r | fblood MAE |\n|---|---|---|---|---|"
+                );
+                for (it, sse, rm, rb, mae) in
+                    crate::bench::direct_fit(if quick { 300 } else { 600 })?
+                {
+                    println!("| {it} | {sse:.2e} | {rm:.4} | {rb:.4} | {mae:.5} |");
+                }
+                Ok(())
+            }
+            other => Err(Error::invalid(
+                "only",
+                format!("`lut`, `train` or `direct-fit`, got `{other}`"),
+            )),
         },
     }
 }

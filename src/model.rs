@@ -28,6 +28,17 @@ pub struct ModelConfig {
     pub filters: Vec<usize>,
     /// Hidden width of the light and camera heads.
     pub head_hidden: usize,
+    /// What the encoder sees: `linear` (linear RGB, as the paper) or `log` (log of linear RGB,
+    /// floored at 1e-4: absorbances add, as in Beer–Lambert; no measured gain in 10 epochs).
+    pub input: EncoderInput,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum EncoderInput {
+    Log,
+    #[default]
+    Linear,
 }
 
 impl Default for ModelConfig {
@@ -35,6 +46,7 @@ impl Default for ModelConfig {
         Self {
             filters: vec![16, 32, 64],
             head_hidden: 64,
+            input: EncoderInput::Linear,
         }
     }
 }
@@ -44,6 +56,7 @@ impl ModelConfig {
         Self {
             filters: vec![32, 64, 128, 256, 512],
             head_hidden: 256,
+            input: EncoderInput::Linear,
         }
     }
 
@@ -92,6 +105,7 @@ impl ModelConfig {
             up,
             pool: MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init(),
             out: Conv2dConfig::new([f[0], maps], [1, 1]).init(device),
+            log_input: self.input == EncoderInput::Log,
             light: (scene.light.mode == Mode::Predicted).then(|| head(N_LIGHT_PARAMS)),
             camera: (scene.camera.mode == Mode::Predicted).then(|| head(N_CAMERA_PARAMS)),
         }
@@ -147,6 +161,7 @@ pub struct UNet {
     up: Vec<DoubleConv>,
     pool: MaxPool2d,
     out: Conv2d,
+    log_input: bool,
     light: Option<Head>,
     camera: Option<Head>,
 }
@@ -179,7 +194,11 @@ impl UNet {
     /// `x`: linear RGB albedo [N, 3, H, W] (masked pixels zero).
     pub fn forward(&self, x: Tensor<4>) -> EncoderOutput {
         let mut skips = Vec::with_capacity(self.down.len());
-        let mut h = x;
+        let mut h = if self.log_input {
+            x.clamp_min(1e-4).log()
+        } else {
+            x
+        };
         for (l, block) in self.down.iter().enumerate() {
             if l > 0 {
                 h = self.pool.forward(h);

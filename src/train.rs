@@ -48,9 +48,37 @@ impl Default for DataConfig {
     }
 }
 
+/// How the appearance term weighs images.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Appearance {
+    /// Σ_masked (decoded − input)²: the paper's L2 in linear RGB. Dark skin, whose linear values
+    /// are 10–50× smaller, contributes 100–2500× less to the loss.
+    #[default]
+    L2,
+    /// The same L2 divided by the image's own mean squared value (masked): every skin tone
+    /// weighs the same (measured: fmel as good, fblood worse, as the camera then drifts).
+    RelativeL2,
+}
+
+/// Learning-rate schedule over the whole run (a function of the global step, so a resumed run
+/// follows the same schedule).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// As the paper.
+    #[default]
+    Constant,
+    /// Cosine decay from `lr` to `lr · lr_final_factor` (no measured gain in 10 epochs).
+    Cosine,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OptimConfig {
+    pub appearance: Appearance,
+    pub schedule: Schedule,
+    pub lr_final_factor: f64,
     pub epochs: usize,
     pub batch_size: usize,
     pub lr: f64,
@@ -62,12 +90,29 @@ pub struct OptimConfig {
 impl Default for OptimConfig {
     fn default() -> Self {
         Self {
+            appearance: Appearance::L2,
+            schedule: Schedule::Constant,
+            lr_final_factor: 0.01,
             epochs: 30,
             batch_size: 16,
             lr: 1e-3,
             w_appearance: 1e-3,
             w_camera_prior: 1e-4,
             w_specular: 1e-5,
+        }
+    }
+}
+
+impl OptimConfig {
+    /// The learning rate at global step `step` of `total`.
+    pub fn lr_at(&self, step: usize, total: usize) -> f64 {
+        match self.schedule {
+            Schedule::Constant => self.lr,
+            Schedule::Cosine => {
+                let lo = self.lr * self.lr_final_factor;
+                let t = step as f64 / total.max(1) as f64;
+                lo + 0.5 * (self.lr - lo) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
         }
     }
 }
@@ -166,9 +211,19 @@ pub fn loss(
     target: Tensor<4>,
     mask: Tensor<4>,
 ) -> Loss {
-    let n = target.dims()[0] as f64;
-    let diff = (decoded.linear_srgb.clone() - target) * mask;
-    let appearance = diff.powi_scalar(2).sum().div_scalar(n);
+    let n = target.dims()[0];
+    let diff = (decoded.linear_srgb.clone() - target.clone()) * mask.clone();
+    let per_image = diff.powi_scalar(2).sum_dims(&[1, 2, 3]); // [N, 1, 1, 1]
+    let per_image = match cfg.appearance {
+        Appearance::L2 => per_image,
+        Appearance::RelativeL2 => {
+            let energy = (target * mask.clone()).powi_scalar(2).sum_dims(&[1, 2, 3]);
+            let count = mask.sum_dims(&[1, 2, 3]).mul_scalar(3.0).clamp_min(1.0);
+            per_image / (energy / count).add_scalar(1e-6)
+        }
+    };
+    let appearance = per_image.sum().div_scalar(n as f64);
+    let n = n as f64;
     let mut total = appearance.clone().mul_scalar(cfg.w_appearance);
     if let Some(b) = &decoded.b {
         total = total
@@ -239,6 +294,9 @@ pub struct Metrics {
     pub fmel_r: Option<f64>,
     pub fblood_mae: Option<f64>,
     pub fblood_r: Option<f64>,
+    /// Pearson r after removing each image's own mean (the spatial pattern alone).
+    pub fmel_r_within: Option<f64>,
+    pub fblood_r_within: Option<f64>,
     /// |CCT error| (K) over images whose dominant true illuminant is daylight.
     pub cct_mae_k: Option<f64>,
     /// Mean |b error| over images rendered with the PCA camera.
@@ -259,6 +317,7 @@ pub fn evaluate(
     let model = model.valid();
     let mut m = Metrics::default();
     let (mut fmel, mut fblood) = (Agreement::default(), Agreement::default());
+    let (mut fmel_w, mut fblood_w) = (Agreement::default(), Agreement::default());
     let mut groups: Vec<(String, Agreement, Agreement)> = ["I-II", "III-IV", "V-VI"]
         .iter()
         .map(|g| (g.to_string(), Agreement::default(), Agreement::default()))
@@ -306,6 +365,25 @@ pub fn evaluate(
                         g.2.add(a, b);
                     }
                 }
+                // Per-image means, for the within-image agreement.
+                let inside: Vec<usize> = (0..n_px).filter(|&k| item.mask[k] > 0.5).collect();
+                if !inside.is_empty() {
+                    let mean = |v: &dyn Fn(usize) -> f64| {
+                        inside.iter().map(|&k| v(k)).sum::<f64>() / inside.len() as f64
+                    };
+                    let (mp, mt) = (
+                        mean(&|k| pm[j * n_px + k] as f64),
+                        mean(&|k| t.fmel[k] as f64),
+                    );
+                    let (bp, bt) = (
+                        mean(&|k| pb[j * n_px + k] as f64),
+                        mean(&|k| t.fblood[k] as f64),
+                    );
+                    for &k in &inside {
+                        fmel_w.add(pm[j * n_px + k] as f64 - mp, t.fmel[k] as f64 - mt);
+                        fblood_w.add(pb[j * n_px + k] as f64 - bp, t.fblood[k] as f64 - bt);
+                    }
+                }
                 let dominant = t
                     .meta
                     .light_weights
@@ -335,6 +413,8 @@ pub fn evaluate(
         m.fmel_r = Some(fmel.pearson());
         m.fblood_mae = Some(fblood.mae());
         m.fblood_r = Some(fblood.pearson());
+        m.fmel_r_within = Some(fmel_w.pearson());
+        m.fblood_r_within = Some(fblood_w.pearson());
         m.groups = groups
             .into_iter()
             .filter(|g| g.1.count() > 1)
@@ -556,7 +636,12 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
             }
             train_loss += value * batch.len() as f64;
             let grads = GradientsParams::from_grads(l.total.backward(), &model);
-            model = optim.step(cfg.train.lr, model, grads);
+            let global = (epoch - 1) * steps_per_epoch + step;
+            model = optim.step(
+                cfg.train.lr_at(global, cfg.train.epochs * steps_per_epoch),
+                model,
+                grads,
+            );
             bar.set_message(format!("loss {value:.5}"));
             bar.inc(1);
         }
@@ -630,6 +715,10 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
         }
         last = m;
         epochs_run += 1;
+    }
+    if state.epoch == cfg.train.epochs && paths.best_model().is_file() {
+        let best = load_model(&cfg, &paths.best_model(), &plain)?;
+        crate::export::export(&best, &cfg, &paths.root.join("model.safetensors"))?;
     }
     Ok(last)
 }

@@ -1,0 +1,219 @@
+//! The safetensors export (names, shapes, PyTorch layout), `decompose` and the paper-size model.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+
+fn bin() -> Command {
+    Command::cargo_bin("biofacenet").unwrap()
+}
+
+const TINY: &str = r#"
+seed = 11
+[data]
+size = 16
+simulate_count = 8
+val_fraction = 0.25
+[model]
+filters = [4, 8]
+head_hidden = 8
+[train]
+epochs = 1
+batch_size = 4
+"#;
+
+fn tiny_run(dir: &Path) -> std::path::PathBuf {
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let run = dir.join("run");
+    bin()
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    run
+}
+
+#[test]
+fn safetensors_export_has_pytorch_names_and_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny_run(tmp.path());
+    let bytes = std::fs::read(run.join("model.safetensors")).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let shape = |name: &str| {
+        st.tensor(name)
+            .unwrap_or_else(|e| panic!("{name}: {e}; names: {:?}", st.names()))
+            .shape()
+            .to_vec()
+    };
+    assert_eq!(shape("down.0.conv1.weight"), [4, 3, 3, 3]);
+    assert_eq!(shape("down.0.conv1.bias"), [4]);
+    assert_eq!(shape("down.1.conv2.weight"), [8, 8, 3, 3]);
+    for p in ["weight", "bias", "running_mean", "running_var"] {
+        assert_eq!(shape(&format!("down.0.norm1.{p}")), [4], "BatchNorm {p}");
+    }
+    assert_eq!(shape("up.0.conv1.weight"), [4, 12, 3, 3]);
+    assert_eq!(shape("out.weight"), [2, 4, 1, 1]);
+    // Linear weights in PyTorch's [out, in] layout.
+    assert_eq!(shape("light.fc1.weight"), [8, 8]);
+    assert_eq!(shape("light.fc2.weight"), [15, 8]);
+    assert_eq!(shape("camera.fc2.weight"), [2, 8]);
+    assert!(
+        st.names()
+            .iter()
+            .all(|n| !n.contains("gamma") && !n.contains("beta"))
+    );
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let meta = meta.metadata().as_ref().unwrap();
+    assert!(
+        meta["config_toml"].contains("filters = [") && meta["producer"].starts_with("biofacenet")
+    );
+    // `export` refuses to overwrite without --force.
+    let o = bin()
+        .args(["export", "--checkpoint", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    bin()
+        .args(["export", "--checkpoint", run.to_str().unwrap(), "--force"])
+        .assert()
+        .success();
+}
+
+#[test]
+fn decompose_writes_maps_previews_recon_and_params() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny_run(tmp.path());
+    let sim = tmp.path().join("sim");
+    bin()
+        .args([
+            "simulate",
+            "--out",
+            sim.to_str().unwrap(),
+            "--count",
+            "2",
+            "--size",
+            "20",
+            "--seed",
+            "9",
+        ])
+        .assert()
+        .success();
+    let out = tmp.path().join("dec");
+    bin()
+        .args([
+            "decompose",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--input",
+            sim.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    for suffix in [
+        "_fmel.npy",
+        "_fblood.npy",
+        "_fmel.png",
+        "_fblood.png",
+        "_recon.png",
+        "_params.json",
+    ] {
+        assert!(out.join(format!("sim_00001{suffix}")).is_file(), "{suffix}");
+    }
+    let fmel: ndarray::Array2<f32> = ndarray_npy::read_npy(out.join("sim_00000_fmel.npy")).unwrap();
+    assert_eq!(fmel.dim(), (16, 16));
+    assert!(
+        fmel.iter()
+            .all(|v| v.is_finite() && (0.0..=0.43).contains(v))
+    );
+    let p: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sim_00000_params.json")).unwrap()).unwrap();
+    assert_eq!(p["light"]["weights"].as_object().unwrap().len(), 14);
+    assert_eq!(
+        p["light"]["spectrum_unit_sum"].as_array().unwrap().len(),
+        33
+    );
+    assert!(p["light"]["cct_k"].as_f64().unwrap() >= 4000.0);
+    assert_eq!(p["camera"]["b"].as_array().unwrap().len(), 2);
+    // A single file works too; a non-image fails with exit code 2 and leaves no output.
+    let one = tmp.path().join("one");
+    bin()
+        .args([
+            "decompose",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--input",
+            sim.join("albedo/sim_00000.png").to_str().unwrap(),
+            "--out",
+            one.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    let bad_dir = tmp.path().join("bad");
+    std::fs::create_dir(&bad_dir).unwrap();
+    std::fs::write(bad_dir.join("x.png"), b"not a png").unwrap();
+    let bad_out = tmp.path().join("bad_out");
+    let o = bin()
+        .args([
+            "decompose",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--input",
+            bad_dir.to_str().unwrap(),
+            "--out",
+            bad_out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("x.png"));
+    assert!(!bad_out.exists());
+}
+
+/// A few Adam steps of the paper-size U-Net (32..512 filters) on one batch lower the loss.
+#[test]
+fn paper_size_model_loss_goes_down() {
+    use biofacenet::decoder::{Decoder, to_vec};
+    use biofacenet::model::ModelConfig;
+    use biofacenet::scene::Scene;
+    use biofacenet::train::{OptimConfig, loss};
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::tensor::Device;
+
+    let device = Device::flex().autodiff();
+    device.seed(1);
+    let scene = Scene::default();
+    let sim = biofacenet::simulate::Simulator::new(32, &scene).unwrap();
+    let samples = (0..4).map(|i| sim.sample(2, i).unwrap()).collect();
+    let data = biofacenet::data::Dataset::from_samples(samples, 32, Default::default());
+    let mut model = ModelConfig::paper().init(&scene, &device);
+    let decoder = Decoder::new(&scene, &device).unwrap();
+    let mut optim = AdamConfig::new().init();
+    let cfg = OptimConfig {
+        lr: 1e-4,
+        ..Default::default()
+    };
+    let (x, mask) = data.batch(&[0, 1, 2, 3], &device);
+    let mut losses = Vec::new();
+    for _ in 0..6 {
+        let enc = model.forward(x.clone());
+        let l = loss(
+            &cfg,
+            &decoder.forward(enc.decoder_input()).unwrap(),
+            x.clone(),
+            mask.clone(),
+        );
+        losses.push(to_vec(l.total.clone())[0]);
+        let grads = GradientsParams::from_grads(l.total.backward(), &model);
+        model = optim.step(cfg.lr, model, grads);
+    }
+    assert!(losses.iter().all(|l| l.is_finite()));
+    assert!(losses[5] < 0.7 * losses[0], "{losses:?}");
+}

@@ -1,0 +1,387 @@
+//! `simulate`, data loading and `train` end to end (small sizes; release build).
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use biofacenet::data::{Dataset, Transfer};
+use biofacenet::scene::Scene;
+use biofacenet::simulate::{SimulateOptions, simulate};
+
+fn bin() -> Command {
+    Command::cargo_bin("biofacenet").unwrap()
+}
+
+fn tree_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for sub in ["albedo", "mask", "truth"] {
+        let mut files: Vec<_> = std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        files.sort();
+        for f in files {
+            out.push((
+                f.file_name().unwrap().to_string_lossy().to_string(),
+                std::fs::read(&f).unwrap(),
+            ));
+        }
+    }
+    out
+}
+
+fn opts(count: usize, size: usize, seed: u64) -> SimulateOptions {
+    SimulateOptions {
+        count,
+        size,
+        seed,
+        force: false,
+        progress: false,
+    }
+}
+
+#[test]
+fn simulate_is_deterministic_per_seed_and_complete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
+    let scene = Scene::default();
+    let truths = simulate(&a, &scene, &opts(12, 32, 5)).unwrap();
+    simulate(&b, &scene, &opts(12, 32, 5)).unwrap();
+    simulate(&c, &scene, &opts(12, 32, 6)).unwrap();
+    assert_eq!(tree_bytes(&a), tree_bytes(&b), "same seed, same bytes");
+    assert_ne!(tree_bytes(&a), tree_bytes(&c), "another seed, other data");
+    // Equal shares of Fitzpatrick types I..VI.
+    let mut counts = [0; 6];
+    for t in &truths {
+        counts[t.skin_type as usize - 1] += 1;
+    }
+    assert_eq!(counts, [2; 6]);
+    assert_eq!(tree_bytes(&a).len(), 12 * 5);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["options"]["seed"], 5);
+    assert_eq!(manifest["render_step_nm"], 5);
+    assert!(manifest["versions"]["biofacenet"].is_string());
+    // Nothing left beside the output.
+    let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(leftovers.len(), 3, "{leftovers:?}");
+}
+
+#[test]
+fn simulated_truth_loads_and_is_physical() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("sim");
+    simulate(&dir, &Scene::default(), &opts(6, 32, 1)).unwrap();
+    let data = Dataset::load(&dir, 32, Transfer::Srgb).unwrap();
+    assert_eq!(data.items.len(), 6);
+    for item in &data.items {
+        let t = item.truth.as_ref().expect("simulated data has truth");
+        assert!(t.fmel.iter().all(|&v| (0.0..=0.43).contains(&v)));
+        assert!(t.fblood.iter().all(|&v| (0.0..=0.07).contains(&v)));
+        let inside = item.mask.iter().filter(|&&m| m > 0.5).count();
+        assert!(
+            inside > 32 * 32 / 3 && inside < 32 * 32,
+            "face mask covers part of the map"
+        );
+        // Skin inside the mask is lit and below white; outside it is black.
+        for k in 0..32 * 32 {
+            let px: Vec<f32> = (0..3).map(|c| item.rgb[c * 1024 + k]).collect();
+            if item.mask[k] > 0.5 {
+                // Lit and below white (a channel can clip to 0 at the sRGB gamut boundary).
+                assert!(
+                    px.iter().all(|&v| (0.0..0.6).contains(&v)) && px[0] > 0.0,
+                    "{px:?}"
+                );
+            } else {
+                assert!(px.iter().all(|&v| v == 0.0));
+            }
+        }
+    }
+    // Darker skin types render darker on average (same renderer, more melanin).
+    let mean = |i: usize| {
+        let it = &data.items[i];
+        let (mut s, mut n) = (0.0, 0.0);
+        for k in 0..1024 {
+            if it.mask[k] > 0.5 {
+                s += it.rgb[1024 + k];
+                n += 1.0;
+            }
+        }
+        s / n
+    };
+    assert!(mean(5) < mean(0), "type VI darker than type I");
+    // The in-memory path gives the same linear values as writing and reading the PNGs.
+    let sim = biofacenet::simulate::Simulator::new(32, &Scene::default()).unwrap();
+    let mem = Dataset::from_samples(vec![sim.sample(1, 3).unwrap()], 32, Transfer::Srgb);
+    let disk = &data.items[3];
+    let max = mem.items[0]
+        .rgb
+        .iter()
+        .zip(&disk.rgb)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(max < 1e-6, "{max}");
+}
+
+#[test]
+fn simulate_cli_refuses_to_overwrite_without_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("s");
+    bin()
+        .args([
+            "simulate",
+            "--out",
+            out.to_str().unwrap(),
+            "--count",
+            "2",
+            "--size",
+            "16",
+        ])
+        .assert()
+        .success();
+    let o = bin()
+        .args([
+            "simulate",
+            "--out",
+            out.to_str().unwrap(),
+            "--count",
+            "2",
+            "--size",
+            "16",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    bin()
+        .args([
+            "simulate",
+            "--out",
+            out.to_str().unwrap(),
+            "--count",
+            "3",
+            "--size",
+            "16",
+            "--force",
+        ])
+        .assert()
+        .success();
+    assert_eq!(std::fs::read_dir(out.join("albedo")).unwrap().count(), 3);
+}
+
+#[test]
+fn plain_image_folders_load_with_alpha_or_mask_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // 8-bit RGBA with a transparent half, a 16-bit RGB, a grayscale and a palette-free JPEG.
+    let mut rgba = image::RgbaImage::new(20, 20);
+    for (x, _, p) in rgba.enumerate_pixels_mut() {
+        *p = image::Rgba([200, 150, 120, if x < 10 { 255 } else { 0 }]);
+    }
+    rgba.save(dir.join("a.png")).unwrap();
+    image::ImageBuffer::<image::Rgb<u16>, _>::from_pixel(
+        24,
+        24,
+        image::Rgb([40000u16, 30000, 20000]),
+    )
+    .save(dir.join("b.png"))
+    .unwrap();
+    image::GrayImage::from_pixel(16, 16, image::Luma([128]))
+        .save(dir.join("c.png"))
+        .unwrap();
+    image::RgbImage::from_pixel(16, 16, image::Rgb([180, 120, 100]))
+        .save(dir.join("d.jpg"))
+        .unwrap();
+    let data = Dataset::load(dir, 16, Transfer::Gamma22).unwrap();
+    assert_eq!(
+        data.items.iter().map(|i| i.id.as_str()).collect::<Vec<_>>(),
+        ["a", "b", "c", "d"]
+    );
+    let a = &data.items[0];
+    assert_eq!(a.mask[0], 1.0);
+    assert_eq!(a.mask[15], 0.0);
+    assert!((a.rgb[0] - (200.0f32 / 255.0).powf(2.2)).abs() < 1e-3);
+    let b = &data.items[1];
+    assert!(
+        (b.rgb[0] - (40000.0f32 / 65535.0).powf(2.2)).abs() < 1e-3,
+        "16-bit precision kept"
+    );
+    assert!(
+        data.items[2].rgb[0] == data.items[2].rgb[256],
+        "grayscale becomes equal RGB"
+    );
+    // A mask folder overrides alpha and must match the image's size.
+    std::fs::create_dir(dir.join("mask")).unwrap();
+    image::GrayImage::from_pixel(20, 20, image::Luma([255]))
+        .save(dir.join("mask/a.png"))
+        .unwrap();
+    image::GrayImage::from_pixel(10, 10, image::Luma([255]))
+        .save(dir.join("mask/b.png"))
+        .unwrap();
+    let err = Dataset::load(dir, 16, Transfer::Srgb)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("mask/b.png") && err.contains("24×24"), "{err}");
+}
+
+const TINY: &str = r#"
+seed = 3
+[data]
+size = 16
+simulate_count = 12
+val_fraction = 0.25
+[model]
+filters = [4, 8]
+head_hidden = 8
+[train]
+epochs = 3
+batch_size = 4
+lr = 1e-3
+"#;
+
+fn metrics_rows(run: &Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(str::to_string)
+        .collect()
+}
+
+fn val_losses(run: &Path) -> Vec<f64> {
+    metrics_rows(run)
+        .iter()
+        .map(|r| r.split(',').nth(2).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn train_writes_metrics_and_checkpoints_and_resume_matches_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let (full, part) = (tmp.path().join("full"), tmp.path().join("part"));
+    let train = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        bin().args(&args).assert().success();
+    };
+    train(&full, &[]);
+    assert_eq!(metrics_rows(&full).len(), 3);
+    assert!(
+        full.join("best/model.bpk").is_file()
+            && full.join("config.toml").is_file()
+            && full.join("run.json").is_file()
+    );
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(full.join("checkpoint/state.json")).unwrap())
+            .unwrap();
+    assert_eq!(state["epoch"], 3);
+    let ckpt: Vec<_> = std::fs::read_dir(full.join("checkpoint"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        ckpt.len(),
+        3,
+        "state + the latest model and optimizer only: {ckpt:?}"
+    );
+
+    // Stop after one epoch, then resume.
+    train(&part, &["--stop-after", "1"]);
+    assert_eq!(metrics_rows(&part).len(), 1);
+    bin()
+        .args(["train", "--resume", "--out", part.to_str().unwrap()])
+        .assert()
+        .success();
+    let (a, b) = (val_losses(&full), val_losses(&part));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!(
+            (x - y).abs() <= 1e-4 * x.abs().max(1e-6),
+            "resumed {y} vs uninterrupted {x}"
+        );
+    }
+    // Training into an existing run without --resume or --force is refused.
+    let o = bin()
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            full.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_diverging_run_stops_with_a_clear_message() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, TINY.replace("lr = 1e-3", "lr = 1e30")).unwrap();
+    let out = tmp.path().join("run");
+    let o = bin()
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("diverged") && err.contains("last good checkpoint"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn config_errors_name_the_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("typo.toml");
+    std::fs::write(&cfg, TINY.replace("batch_size", "batchsize")).unwrap();
+    let o = bin()
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            tmp.path().join("r").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("batchsize") && err.contains("typo.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn shipped_configs_parse() {
+    for name in ["default.toml", "paper.toml"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
+        biofacenet::train::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    }
+}
