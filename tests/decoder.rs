@@ -555,3 +555,29 @@ fn shipped_scene_files_parse_and_build() {
         Decoder::new(&scene, &d).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
 }
+
+/// With `--features ndarray`: the decoder gives the same image on burn-ndarray as on flex.
+#[cfg(feature = "ndarray")]
+#[test]
+fn ndarray_backend_matches_flex() {
+    use biofacenet::backend::Backend;
+    let run = |backend: Backend| {
+        let d = backend.device().unwrap();
+        let dec = Decoder::new(&Scene::default(), &d).unwrap();
+        let out = dec
+            .forward(DecoderInput {
+                u_mel: t3(&[0.3, 0.6], [1, 1, 2], &d),
+                u_blood: t3(&[0.7, 0.2], [1, 1, 2], &d),
+                light_logits: Some(tensor2(&[vec![0.3; 15]], &d)),
+                camera_logits: Some(tensor2(&[vec![0.5, -0.5]], &d)),
+                shading: None,
+                specular: None,
+            })
+            .unwrap();
+        to_vec(out.linear_srgb)
+    };
+    let (a, b) = (run(Backend::Flex), run(Backend::Ndarray));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "{a:?} vs {b:?}");
+    }
+}
