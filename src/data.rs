@@ -162,6 +162,51 @@ fn read_map(path: &Path, size: usize) -> Result<Vec<f32>> {
     Ok(arr.iter().copied().collect())
 }
 
+/// The images of a dataset folder: its `albedo/` when it has one (a simulated dataset), else
+/// the folder itself; at least one.
+pub fn dataset_images(dir: &Path) -> Result<Vec<PathBuf>> {
+    let image_dir = if dir.join("albedo").is_dir() {
+        dir.join("albedo")
+    } else {
+        dir.to_path_buf()
+    };
+    let files = list_images(&image_dir)?;
+    if files.is_empty() {
+        return Err(Error::input(
+            &image_dir,
+            "at least one .png / .jpg / .jpeg image",
+        ));
+    }
+    Ok(files)
+}
+
+/// An albedo and its mask: `mask_dir/ID.png` when present, else the alpha channel, else all
+/// pixels.
+pub fn load_albedo_and_mask(
+    file: &Path,
+    mask_dir: Option<&Path>,
+    size: usize,
+    transfer: Transfer,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (rgb, alpha) = load_albedo(file, size, transfer)?;
+    let id = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mask = match mask_dir
+        .map(|d| d.join(format!("{id}.png")))
+        .filter(|m| m.is_file())
+    {
+        Some(m) => {
+            let dims =
+                image::image_dimensions(file).map_err(|e| Error::input(file, e.to_string()))?;
+            load_mask(&m, size, dims)?
+        }
+        None => alpha.unwrap_or_else(|| vec![1.0; size * size]),
+    };
+    Ok((rgb, mask))
+}
+
 impl Dataset {
     /// Load a folder: a simulated dataset (with `albedo/`) or a plain folder of images, with
     /// masks from `mask/ID.png` when present, else from alpha, else all pixels.
@@ -169,33 +214,14 @@ impl Dataset {
         if !dir.is_dir() {
             return Err(Error::input(dir, "a folder of albedo images"));
         }
-        let image_dir = if dir.join("albedo").is_dir() {
-            dir.join("albedo")
-        } else {
-            dir.to_path_buf()
-        };
-        let files = list_images(&image_dir)?;
-        if files.is_empty() {
-            return Err(Error::input(
-                &image_dir,
-                "at least one .png / .jpg / .jpeg image",
-            ));
-        }
+        let files = dataset_images(dir)?;
         let mut items = Vec::with_capacity(files.len());
         for f in files {
             let id = f
                 .file_stem()
                 .map(|s| s.to_string_lossy().to_string())
                 .unwrap_or_default();
-            let (rgb, alpha) = load_albedo(&f, size, transfer)?;
-            let mask_file = dir.join("mask").join(format!("{id}.png"));
-            let mask = if mask_file.is_file() {
-                let dims =
-                    image::image_dimensions(&f).map_err(|e| Error::input(&f, e.to_string()))?;
-                load_mask(&mask_file, size, dims)?
-            } else {
-                alpha.unwrap_or_else(|| vec![1.0; size * size])
-            };
+            let (rgb, mask) = load_albedo_and_mask(&f, Some(&dir.join("mask")), size, transfer)?;
             let truth_json = dir.join("truth").join(format!("{id}.json"));
             let truth = if truth_json.is_file() {
                 let text =

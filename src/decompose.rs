@@ -7,7 +7,7 @@ use burn::module::Module;
 use serde_json::json;
 
 use crate::backend::Backend;
-use crate::data::{list_images, load_albedo, load_mask};
+use crate::data::{dataset_images, load_albedo_and_mask};
 use crate::decoder::{Decoder, to_vec};
 use crate::error::{Error, Result};
 use crate::io::{StagedDir, write_atomic, write_json};
@@ -24,13 +24,7 @@ pub fn preview_png(map: &[f32], mask: &[f32], size: usize, max: f64) -> Result<V
             *p = image::Rgb([c.r, c.g, c.b]);
         }
     }
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| Error::Internal(e.to_string()))?;
-    Ok(bytes)
+    crate::io::png_bytes(img.into())
 }
 
 /// Decompose one file or every image of a folder into `out`.
@@ -50,19 +44,7 @@ pub fn decompose(
     let model = load_model(&cfg, &paths.best_model(), &device)?.valid();
     let decoder = Decoder::new(&cfg.scene, &device)?;
     let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
-        let image_dir = if input.join("albedo").is_dir() {
-            input.join("albedo")
-        } else {
-            input.to_path_buf()
-        };
-        let files = list_images(&image_dir)?;
-        if files.is_empty() {
-            return Err(Error::input(
-                &image_dir,
-                "at least one .png / .jpg / .jpeg image",
-            ));
-        }
-        (files, Some(input.join("mask")).filter(|m| m.is_dir()))
+        (dataset_images(input)?, Some(input.join("mask")))
     } else if input.is_file() {
         (vec![input.to_path_buf()], None)
     } else {
@@ -81,19 +63,7 @@ pub fn decompose(
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
-        let (rgb, alpha) = load_albedo(f, size, cfg.data.transfer)?;
-        let mask = match mask_dir
-            .as_ref()
-            .map(|d| d.join(format!("{id}.png")))
-            .filter(|m| m.is_file())
-        {
-            Some(m) => load_mask(
-                &m,
-                size,
-                image::image_dimensions(f).map_err(|e| Error::input(f, e.to_string()))?,
-            )?,
-            None => alpha.unwrap_or_else(|| vec![1.0; n]),
-        };
+        let (rgb, mask) = load_albedo_and_mask(f, mask_dir.as_deref(), size, cfg.data.transfer)?;
         let item = crate::data::Item {
             id: id.clone(),
             rgb,

@@ -125,3 +125,14 @@ pub fn versions() -> serde_json::Value {
         "burn": "0.22.1",
     })
 }
+
+/// PNG bytes of an image (8- or 16-bit, any channel layout).
+pub fn png_bytes(img: image::DynamicImage) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::Internal(format!("PNG encoding: {e}")))?;
+    Ok(bytes)
+}

@@ -338,26 +338,14 @@ pub fn encode_png16(linear_rgb: &[f64], size: usize) -> Result<Vec<u8>> {
         .collect();
     let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(size as u32, size as u32, data)
         .ok_or_else(|| Error::Internal("image buffer size".into()))?;
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| Error::Internal(e.to_string()))?;
-    Ok(bytes)
+    crate::io::png_bytes(img.into())
 }
 
 fn encode_mask(mask: &[bool], size: usize) -> Result<Vec<u8>> {
     let data: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
     let img = image::GrayImage::from_raw(size as u32, size as u32, data)
         .ok_or_else(|| Error::Internal("mask size".into()))?;
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| Error::Internal(e.to_string()))?;
-    Ok(bytes)
+    crate::io::png_bytes(img.into())
 }
 
 /// f32 .npy bytes of an [H, W] map.
