@@ -2,7 +2,7 @@
 
 use burn::tensor::Device;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// The CPU backends this build can use.
 #[derive(
@@ -34,7 +34,7 @@ impl Backend {
             #[allow(deprecated)]
             Backend::Ndarray => Ok(Device::ndarray()),
             #[cfg(not(feature = "ndarray"))]
-            Backend::Ndarray => Err(Error::invalid(
+            Backend::Ndarray => Err(crate::error::Error::invalid(
                 "backend",
                 "`flex` (this build has no ndarray backend: rebuild with `--features ndarray`)",
             )),
