@@ -560,15 +560,3 @@ pub fn t_matrix_tensor(s: Tensor<3>, cmf: Tensor<3>, device: &Device) -> Tensor<
     .expand([n, 3, 1]);
     m * (white / row_sum)
 }
-
-/// The decoder's camera sensitivities and T for given b, as f64-comparable vectors (tests, inspect).
-pub fn rgb_rows(t: Tensor<3>) -> Rgb<Vec<f64>> {
-    let [_, _, bands] = t.dims();
-    let v = to_vec(t);
-    std::array::from_fn(|c| {
-        v[c * bands..(c + 1) * bands]
-            .iter()
-            .map(|&x| x as f64)
-            .collect()
-    })
-}

@@ -22,6 +22,22 @@ epochs = 1
 batch_size = 4
 "#;
 
+/// `biofacenet decompose --checkpoint RUN --input INPUT --out OUT`.
+fn decompose(run: &Path, input: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .args([
+            "decompose",
+            "--checkpoint",
+            run.to_str().unwrap(),
+            "--input",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap()
+}
+
 fn tiny_run(dir: &Path) -> std::path::PathBuf {
     let cfg = dir.join("tiny.toml");
     std::fs::write(&cfg, TINY).unwrap();
@@ -105,18 +121,7 @@ fn decompose_writes_maps_previews_recon_and_params() {
         .assert()
         .success();
     let out = tmp.path().join("dec");
-    bin()
-        .args([
-            "decompose",
-            "--checkpoint",
-            run.to_str().unwrap(),
-            "--input",
-            sim.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .assert()
-        .success();
+    assert!(decompose(&run, &sim, &out).status.success());
     for suffix in [
         "_fmel.npy",
         "_fblood.npy",
@@ -144,34 +149,16 @@ fn decompose_writes_maps_previews_recon_and_params() {
     assert_eq!(p["camera"]["b"].as_array().unwrap().len(), 2);
     // A single file works too; a non-image fails with exit code 2 and leaves no output.
     let one = tmp.path().join("one");
-    bin()
-        .args([
-            "decompose",
-            "--checkpoint",
-            run.to_str().unwrap(),
-            "--input",
-            sim.join("albedo/sim_00000.png").to_str().unwrap(),
-            "--out",
-            one.to_str().unwrap(),
-        ])
-        .assert()
-        .success();
+    assert!(
+        decompose(&run, &sim.join("albedo/sim_00000.png"), &one)
+            .status
+            .success()
+    );
     let bad_dir = tmp.path().join("bad");
     std::fs::create_dir(&bad_dir).unwrap();
     std::fs::write(bad_dir.join("x.png"), b"not a png").unwrap();
     let bad_out = tmp.path().join("bad_out");
-    let o = bin()
-        .args([
-            "decompose",
-            "--checkpoint",
-            run.to_str().unwrap(),
-            "--input",
-            bad_dir.to_str().unwrap(),
-            "--out",
-            bad_out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = decompose(&run, &bad_dir, &bad_out);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("x.png"));
     assert!(!bad_out.exists());
