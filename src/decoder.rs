@@ -7,7 +7,7 @@ use burn::tensor::activation::{relu, sigmoid, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use crate::error::{Error, Result};
-use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb, WHITE_D65};
+use crate::physics::camera::{self, CameraPca, PcaVariant, WHITE_D65};
 use crate::physics::image::XYZ_TO_SRGB;
 use crate::physics::light::{self, CCT_MIN_K, CCT_SPAN_K, LightBasis, N_ILLUMINANTS};
 use crate::physics::skin::{self, D_DERMIS_CM, FBLOOD_MAX, FMEL_MAX, SkinLut, SkinModel, U_MIN};
