@@ -101,6 +101,82 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// A face video whose skin pulses with a PPG waveform (or a manifest of them).
+    Synthesize {
+        /// Output folder (frames/, ppg.csv, mask.png, meta.json).
+        #[arg(long, required_unless_present = "manifest")]
+        out: Option<PathBuf>,
+        /// A CSV (`time_s,ppg`, or one column with --ppg-rate) or `synthetic:hr=72[,hrv=0.03,notch=0.4,resp=15,resp_depth=0.1,seed=0]`.
+        #[arg(long, required_unless_present = "manifest")]
+        ppg: Option<String>,
+        /// Sample rate of a single-column PPG CSV, Hz.
+        #[arg(long)]
+        ppg_rate: Option<f64>,
+        /// A simulated sample, SIM_DIR/ID (maps, light and camera from its ground truth).
+        #[arg(long, conflicts_with_all = ["albedo", "checkpoint"])]
+        truth: Option<PathBuf>,
+        /// An albedo image, decomposed with --checkpoint.
+        #[arg(long, requires = "checkpoint")]
+        albedo: Option<PathBuf>,
+        #[arg(long, requires = "albedo")]
+        checkpoint: Option<PathBuf>,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        #[arg(long, default_value_t = 70.0)]
+        seconds: f64,
+        /// Scene TOML: fixed light / camera, and the `[video]` effects (noise, quantisation, intensity, motion).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Resample the maps to this many pixels a side.
+        #[arg(long)]
+        size: Option<usize>,
+        /// `depth` (fblood·(1 + d·p̃), p̃ in [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
+        #[arg(long, default_value = "depth")]
+        modulation: String,
+        /// The depth d of `--modulation depth`.
+        #[arg(long, default_value_t = crate::video::DEFAULT_DEPTH)]
+        depth: f64,
+        /// PNG bit depth of the frames.
+        #[arg(long, default_value_t = 8)]
+        bits: u8,
+        /// Also write video.npy (float32 T×H×W×3).
+        #[arg(long)]
+        npy: bool,
+        /// `auto`/`table`: RGB lookup table; `full`: spectral decode per pixel.
+        #[arg(long, value_enum, default_value_t = crate::video::RenderPath::Auto)]
+        path: crate::video::RenderPath,
+        #[arg(long, default_value_t = 128)]
+        table_size: usize,
+        /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
+        #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo"])]
+        manifest: Option<PathBuf>,
+        /// With --manifest: run jobs whose index % N == I.
+        #[arg(long, requires = "manifest")]
+        shard: Option<String>,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Recover the pulse from a video (frames folder or .npy): HR, and metrics against a ground truth (JSON).
+    Pulse {
+        #[arg(long)]
+        video: PathBuf,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        /// Skin mask PNG (default: mask.png beside the video, else non-black pixels).
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// Ground-truth PPG CSV (`time_s,ppg`, e.g. a synthesized video's ppg.csv).
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        /// pos, chrom, green or all.
+        #[arg(long, default_value = "all")]
+        method: String,
+        /// Include every 30 s window in the output.
+        #[arg(long)]
+        windows: bool,
+    },
     /// Measure accuracy against time for the decoder's knobs.
     Bench {
         /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
@@ -327,6 +403,122 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::export::export(&model, &cfg, &out)?;
             eprintln!("wrote {}", out.display());
             Ok(())
+        }
+        Command::Synthesize {
+            out,
+            ppg,
+            ppg_rate,
+            truth,
+            albedo,
+            checkpoint,
+            fps,
+            seconds,
+            scene,
+            seed,
+            size,
+            modulation,
+            depth,
+            bits,
+            npy,
+            path,
+            table_size,
+            manifest,
+            shard,
+            force,
+        } => {
+            let jobs = match manifest {
+                Some(m) => {
+                    let (i, n) = match shard {
+                        Some(s) => crate::video::parse_shard(&s)?,
+                        None => (0, 1),
+                    };
+                    crate::video::Manifest::load(&m)?
+                        .into_iter()
+                        .enumerate()
+                        .filter(|(k, _)| k % n == i)
+                        .map(|(_, j)| j)
+                        .collect()
+                }
+                None => {
+                    let modulation = match modulation.as_str() {
+                        "depth" => crate::video::Modulation::Depth { depth },
+                        "ratio" => crate::video::Modulation::Ratio,
+                        "none" => crate::video::Modulation::None,
+                        other => {
+                            return Err(Error::invalid(
+                                "--modulation",
+                                format!("depth, ratio or none, got `{other}`"),
+                            ));
+                        }
+                    };
+                    vec![crate::video::Job {
+                        out: out.ok_or_else(|| Error::invalid("--out", "an output folder"))?,
+                        ppg: ppg.ok_or_else(|| Error::invalid("--ppg", "a PPG source"))?,
+                        ppg_rate,
+                        truth,
+                        albedo,
+                        checkpoint,
+                        scene,
+                        seed: Some(seed),
+                        fps,
+                        seconds,
+                        size,
+                        modulation,
+                        bits,
+                        npy,
+                        path,
+                        table_size,
+                    }]
+                }
+            };
+            for job in &jobs {
+                let r = crate::video::synthesize(job, force, cli.backend, is_tty())?;
+                print_json(&serde_json::to_value(&r).map_err(|e| Error::Internal(e.to_string()))?)?;
+            }
+            Ok(())
+        }
+        Command::Pulse {
+            video,
+            fps,
+            mask,
+            gt,
+            method,
+            windows,
+        } => {
+            let methods: Vec<crate::pulse::Method> = match method.as_str() {
+                "all" => crate::pulse::METHODS.to_vec(),
+                "pos" => vec![crate::pulse::Method::Pos],
+                "chrom" => vec![crate::pulse::Method::Chrom],
+                "green" => vec![crate::pulse::Method::Green],
+                other => {
+                    return Err(Error::invalid(
+                        "--method",
+                        format!("pos, chrom, green or all, got `{other}`"),
+                    ));
+                }
+            };
+            if !(fps.is_finite() && fps > 0.0) {
+                return Err(Error::invalid("--fps", format!("a positive frame rate, got {fps}")));
+            }
+            let rgb = crate::video::mean_rgb(&video, mask.as_deref())?;
+            let gt = match &gt {
+                Some(p) => Some(crate::ppg::PpgSource::Csv { path: p.clone(), rate_hz: None }.at_rate(fps, rgb.len())?),
+                None => None,
+            };
+            let mut results = Vec::new();
+            for m in methods {
+                let mut r = crate::pulse::analyse(&rgb, fps, m, gt.as_deref())?;
+                if !windows {
+                    r.windows.clear();
+                }
+                results.push(r);
+            }
+            print_json(&serde_json::json!({
+                "video": video.display().to_string(), "frames": rgb.len(), "fps": fps,
+                "band_hz": crate::pulse::BAND_HZ, "hr_window_s": crate::pulse::HR_WINDOW_S, "hr_stride_s": crate::pulse::HR_STRIDE_S,
+                "snr": "de Haan & Jeanne 2013 as in rPPG-Toolbox: power within ±0.1 Hz of the ground-truth HR and its 2nd harmonic over the rest of 0.6–3.3 Hz, dB",
+                "methods": results, "versions": crate::io::versions(),
+            }))
         }
         Command::Bench { only, quick } => match only.as_str() {
             "lut" => {

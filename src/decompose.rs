@@ -27,43 +27,62 @@ pub fn preview_png(map: &[f32], mask: &[f32], size: usize, max: f64) -> Result<V
     crate::io::png_bytes(img.into())
 }
 
-/// Decompose one file or every image of a folder into `out`.
-pub fn decompose(
-    run: &Path,
-    input: &Path,
-    out: &Path,
-    force: bool,
-    backend: Backend,
-    progress: bool,
-) -> Result<usize> {
-    let paths = RunPaths {
-        root: run.to_path_buf(),
-    };
-    let cfg = TrainConfig::load(&paths.config())?;
-    let device = backend.device()?;
-    let model = load_model(&cfg, &paths.best_model(), &device)?.valid();
-    let decoder = Decoder::new(&cfg.scene, &device)?;
-    let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
-        (dataset_images(input)?, Some(input.join("mask")))
-    } else if input.is_file() {
-        (vec![input.to_path_buf()], None)
-    } else {
-        return Err(Error::input(
-            input,
-            "an albedo image file or a folder of them",
-        ));
-    };
-    let staged = StagedDir::new(out, force)?;
-    let root = staged.path().to_path_buf();
-    let size = cfg.data.size;
-    let n = size * size;
-    let bar = crate::progress::bar(files.len() as u64, "decompose", progress);
-    for f in &files {
-        let id = f
+/// One decomposed albedo: maps (physical fractions, 0 outside the mask), the reconstruction
+/// and the light and camera the decoder used, on the decoder's grid.
+pub struct Decomposed {
+    pub id: String,
+    pub size: usize,
+    pub fmel: Vec<f32>,
+    pub fblood: Vec<f32>,
+    pub mask: Vec<f32>,
+    /// Linear sRGB, [H·W·3] (pixel-interleaved), 0 outside the mask.
+    pub recon_hwc: Vec<f64>,
+    /// Illuminant spectrum (unit sum) on `grid`.
+    pub light: Vec<f64>,
+    /// Camera sensitivities r, g, b on `grid`.
+    pub sensitivities: [Vec<f64>; 3],
+    pub grid: crate::spectra::Grid,
+    pub params: serde_json::Value,
+}
+
+/// A trained run, loaded once, decomposing images one at a time.
+pub struct Decomposer {
+    run: PathBuf,
+    pub cfg: TrainConfig,
+    model: crate::model::UNet,
+    decoder: Decoder,
+    device: burn::tensor::Device,
+}
+
+impl Decomposer {
+    pub fn open(run: &Path, backend: Backend) -> Result<Self> {
+        let paths = RunPaths {
+            root: run.to_path_buf(),
+        };
+        let cfg = TrainConfig::load(&paths.config())?;
+        let device = backend.device()?;
+        let model = load_model(&cfg, &paths.best_model(), &device)?.valid();
+        let decoder = Decoder::new(&cfg.scene, &device)?;
+        Ok(Self {
+            run: run.to_path_buf(),
+            cfg,
+            model,
+            decoder,
+            device,
+        })
+    }
+
+    /// Decompose `file` (its mask from `mask_dir/<name>` or its alpha channel).
+    pub fn image(&self, file: &Path, mask_dir: Option<&Path>) -> Result<Decomposed> {
+        let cfg = &self.cfg;
+        let decoder = &self.decoder;
+        let id = file
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
-        let (rgb, mask) = load_albedo_and_mask(f, mask_dir.as_deref(), size, cfg.data.transfer)?;
+        let size = cfg.data.size;
+        let n = size * size;
+        let (rgb, mask) = load_albedo_and_mask(file, mask_dir, size, cfg.data.transfer)?;
         let item = crate::data::Item {
             id: id.clone(),
             rgb,
@@ -74,8 +93,8 @@ pub fn decompose(
             size,
             items: vec![item],
         };
-        let (x, _) = data.batch(&[0], &device);
-        let enc = model.forward(x);
+        let (x, _) = data.batch(&[0], &self.device);
+        let enc = self.model.forward(x);
         let input = enc.decoder_input();
         let light_logits = input.light_logits.clone();
         let camera_logits = input.camera_logits.clone();
@@ -89,40 +108,19 @@ pub fn decompose(
         let fmel = masked(to_vec(dec.fmel));
         let fblood = masked(to_vec(dec.fblood));
         if fmel.iter().chain(&fblood).any(|v| !v.is_finite()) {
-            return Err(Error::Internal(format!("{}: non-finite maps", f.display())));
+            return Err(Error::Internal(format!("{}: non-finite maps", file.display())));
         }
         let recon = to_vec(dec.linear_srgb);
         let recon_hwc: Vec<f64> = (0..n)
             .flat_map(|k| (0..3).map(move |c| (k, c)))
             .map(|(k, c)| (recon[c * n + k] * mask[k]) as f64)
             .collect();
-        write_atomic(
-            &root.join(format!("{id}_fmel.npy")),
-            &encode_npy(&fmel, size)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fblood.npy")),
-            &encode_npy(&fblood, size)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fmel.png")),
-            &preview_png(&fmel, &mask, size, FMEL_MAX)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fblood.png")),
-            &preview_png(&fblood, &mask, size, FBLOOD_MAX)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_recon.png")),
-            &encode_png16(&recon_hwc, size)?,
-        )?;
-        // The light and camera the decoder used for this image.
         let e = to_vec(dec.light);
         let (s, _, _) = decoder.camera(1, camera_logits)?;
         let s = to_vec(s);
         let bands = decoder.grid.len();
         let params = json!({
-            "source": f.display().to_string(),
+            "source": file.display().to_string(),
             "light": {
                 "weights": dec.light_weights.map(to_vec).map(|w| ILLUMINANT_NAMES.iter().zip(w).map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()),
                 "cct_k": dec.cct.map(to_vec).map(|c| c[0]),
@@ -132,24 +130,90 @@ pub fn decompose(
             },
             "camera": {
                 "b": dec.b.map(to_vec),
-                "fixed": camera_logits_fixed(&cfg),
+                "fixed": camera_logits_fixed(cfg),
                 "sensitivities": { "r": &s[0..bands], "g": &s[bands..2 * bands], "b": &s[2 * bands..] },
             },
             "maps": { "fmel": "physical melanin volume fraction, float32 [H, W], 0 outside the mask",
                       "fblood": "physical blood volume fraction, float32 [H, W], 0 outside the mask",
                       "size": size },
-            "run": run.display().to_string(),
+            "run": self.run.display().to_string(),
             "seed": cfg.seed,
             "versions": crate::io::versions(),
         });
-        write_json(&root.join(format!("{id}_params.json")), &params)?;
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        Ok(Decomposed {
+            id,
+            size,
+            fmel,
+            fblood,
+            mask,
+            recon_hwc,
+            light: f64s(&e),
+            sensitivities: [
+                f64s(&s[0..bands]),
+                f64s(&s[bands..2 * bands]),
+                f64s(&s[2 * bands..]),
+            ],
+            grid: decoder.grid.clone(),
+            params,
+        })
+    }
+}
+
+/// Decompose one file or every image of a folder into `out`.
+pub fn decompose(
+    run: &Path,
+    input: &Path,
+    out: &Path,
+    force: bool,
+    backend: Backend,
+    progress: bool,
+) -> Result<usize> {
+    let dec = Decomposer::open(run, backend)?;
+    let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
+        (dataset_images(input)?, Some(input.join("mask")))
+    } else if input.is_file() {
+        (vec![input.to_path_buf()], None)
+    } else {
+        return Err(Error::input(
+            input,
+            "an albedo image file or a folder of them",
+        ));
+    };
+    let staged = StagedDir::new(out, force)?;
+    let root = staged.path().to_path_buf();
+    let bar = crate::progress::bar(files.len() as u64, "decompose", progress);
+    for f in &files {
+        let d = dec.image(f, mask_dir.as_deref())?;
+        let (id, size) = (&d.id, d.size);
+        write_atomic(
+            &root.join(format!("{id}_fmel.npy")),
+            &encode_npy(&d.fmel, size)?,
+        )?;
+        write_atomic(
+            &root.join(format!("{id}_fblood.npy")),
+            &encode_npy(&d.fblood, size)?,
+        )?;
+        write_atomic(
+            &root.join(format!("{id}_fmel.png")),
+            &preview_png(&d.fmel, &d.mask, size, FMEL_MAX)?,
+        )?;
+        write_atomic(
+            &root.join(format!("{id}_fblood.png")),
+            &preview_png(&d.fblood, &d.mask, size, FBLOOD_MAX)?,
+        )?;
+        write_atomic(
+            &root.join(format!("{id}_recon.png")),
+            &encode_png16(&d.recon_hwc, size)?,
+        )?;
+        write_json(&root.join(format!("{id}_params.json")), &d.params)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
     write_json(
         &root.join("manifest.json"),
         &json!({ "command": "decompose", "run": run.display().to_string(), "input": input.display().to_string(),
-        "images": files.len(), "config": cfg, "versions": crate::io::versions() }),
+        "images": files.len(), "config": dec.cfg, "versions": crate::io::versions() }),
     )?;
     staged.finish()?;
     Ok(files.len())

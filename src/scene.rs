@@ -96,6 +96,109 @@ pub struct Scene {
     pub spectral: Spectral,
     pub light: LightSpec,
     pub camera: CameraSpec,
+    /// Video effects for `synthesize`; each runs only when its table is present.
+    pub video: VideoEffects,
+}
+
+/// `[video]`: the effects a synthesized video has. Absent tables cost nothing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct VideoEffects {
+    pub noise: Option<Noise>,
+    /// Quantise the encoded signal to this many bits (8 or 16) in every output, npy included.
+    pub quantize_bits: Option<u8>,
+    pub intensity: Option<Intensity>,
+    pub motion: Option<Motion>,
+}
+
+/// Sensor noise in linear camera values: shot (Poisson, as a Gaussian of variance v / full
+/// well) and read noise (Gaussian, `read_e` electrons), seeded per frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Noise {
+    /// Electrons at a linear value of 1.
+    pub full_well_e: f64,
+    pub read_e: f64,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Self {
+            full_well_e: 10_000.0,
+            read_e: 10.0,
+        }
+    }
+}
+
+/// Light intensity over time: 1 + flicker·sin(2π·flicker_hz·t) + drift·t / T.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Intensity {
+    pub flicker: f64,
+    pub flicker_hz: f64,
+    /// Relative change from the first to the last frame.
+    pub drift: f64,
+}
+
+/// Per-frame motion: a seeded random walk of the UV map with `step_px` per frame (standard
+/// deviation), held within ±`max_px`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Motion {
+    pub step_px: f64,
+    pub max_px: f64,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Self {
+            step_px: 0.1,
+            max_px: 1.5,
+        }
+    }
+}
+
+impl VideoEffects {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, expected: String| Err(Error::invalid(field, expected));
+        if let Some(n) = &self.noise {
+            if !(n.full_well_e.is_finite() && n.full_well_e >= 1.0) {
+                return bad("video.noise.full_well_e", format!("at least 1 electron, got {}", n.full_well_e));
+            }
+            if !(n.read_e.is_finite() && n.read_e >= 0.0) {
+                return bad("video.noise.read_e", format!("a non-negative electron count, got {}", n.read_e));
+            }
+        }
+        if let Some(b) = self.quantize_bits
+            && b != 8
+            && b != 16
+        {
+            return bad("video.quantize_bits", format!("8 or 16, got {b}"));
+        }
+        if let Some(i) = &self.intensity {
+            for (k, v, lo, hi) in [
+                ("video.intensity.flicker", i.flicker, 0.0, 0.5),
+                ("video.intensity.flicker_hz", i.flicker_hz, 0.0, 1000.0),
+                ("video.intensity.drift", i.drift, -0.5, 0.5),
+            ] {
+                if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                    return bad(k, format!("a value in [{lo}, {hi}], got {v}"));
+                }
+            }
+        }
+        if let Some(m) = &self.motion
+            && !(m.step_px.is_finite()
+                && m.step_px >= 0.0
+                && m.max_px.is_finite()
+                && (0.0..=32.0).contains(&m.max_px))
+        {
+            return bad(
+                "video.motion",
+                format!("step_px ≥ 0 and max_px in [0, 32], got {} and {}", m.step_px, m.max_px),
+            );
+        }
+        Ok(())
+    }
 }
 
 impl Scene {
@@ -134,7 +237,7 @@ impl Scene {
         }
         self.fixed_light()?;
         self.fixed_camera()?;
-        Ok(())
+        self.video.validate()
     }
 
     /// The fixed illuminant, or `None` when the light is predicted.

@@ -85,6 +85,9 @@ pub struct OptimConfig {
     pub w_appearance: f64,
     pub w_camera_prior: f64,
     pub w_specular: f64,
+    /// Adam's ε. burn defaults to 1e-5, which swamps this loss's small late gradients
+    /// (w_appearance = 1e-3); PyTorch's 1e-8 is the default here.
+    pub adam_epsilon: f64,
 }
 
 impl Default for OptimConfig {
@@ -99,6 +102,7 @@ impl Default for OptimConfig {
             w_appearance: 1e-3,
             w_camera_prior: 1e-4,
             w_specular: 1e-5,
+            adam_epsilon: 1e-8,
         }
     }
 }
@@ -168,6 +172,12 @@ impl TrainConfig {
             return Err(Error::invalid(
                 "train.lr",
                 format!("a positive learning rate, got {}", t.lr),
+            ));
+        }
+        if !(t.adam_epsilon.is_finite() && t.adam_epsilon > 0.0) {
+            return Err(Error::invalid(
+                "train.adam_epsilon",
+                format!("a positive epsilon, got {}", t.adam_epsilon),
             ));
         }
         for (name, w) in [
@@ -570,7 +580,9 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
             .map_err(|e| Error::io(paths.root.join(dir), e))?;
     }
     let mut model = cfg.model.init(&cfg.scene, &device);
-    let mut optim = AdamConfig::new().init();
+    let mut optim = AdamConfig::new()
+        .with_epsilon(cfg.train.adam_epsilon as f32)
+        .init();
     let mut state = CheckpointState {
         epoch: 0,
         model_file: String::new(),
