@@ -176,16 +176,24 @@ pub enum Command {
         /// Include every 30 s window in the output.
         #[arg(long)]
         windows: bool,
+        /// Heart rate from the spectrum: `harmonic` (max P(f) + P(2f)) or `peak`.
+        #[arg(long, value_enum, default_value_t = crate::pulse::HrEstimator::Harmonic)]
+        hr: crate::pulse::HrEstimator,
     },
     /// Measure accuracy against time for the decoder's knobs.
     Bench {
         /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
-        /// size) or `direct-fit` (per-pixel optimisation of one image's maps, no encoder).
+        /// size), `direct-fit` (per-pixel optimisation of one image's maps, no encoder), `video`
+        /// (RGB table vs full spectral decode: error and frames/s) or `pulse` (synthesize → rPPG
+        /// per Fitzpatrick group and recording, with a negative control).
         #[arg(long, default_value = "lut")]
         only: String,
         /// Fewer repetitions.
         #[arg(long)]
         quick: bool,
+        /// `pulse`: also round-trip each albedo through this trained run's `decompose`.
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
     },
 }
 
@@ -484,6 +492,7 @@ pub fn run(cli: Cli) -> Result<()> {
             gt,
             method,
             windows,
+            hr,
         } => {
             let methods: Vec<crate::pulse::Method> = match method.as_str() {
                 "all" => crate::pulse::METHODS.to_vec(),
@@ -507,7 +516,7 @@ pub fn run(cli: Cli) -> Result<()> {
             };
             let mut results = Vec::new();
             for m in methods {
-                let mut r = crate::pulse::analyse(&rgb, fps, m, gt.as_deref())?;
+                let mut r = crate::pulse::analyse(&rgb, fps, m, gt.as_deref(), hr)?;
                 if !windows {
                     r.windows.clear();
                 }
@@ -520,7 +529,21 @@ pub fn run(cli: Cli) -> Result<()> {
                 "methods": results, "versions": crate::io::versions(),
             }))
         }
-        Command::Bench { only, quick } => match only.as_str() {
+        Command::Bench {
+            only,
+            quick,
+            checkpoint,
+        } => match only.as_str() {
+            "video" => {
+                let (by_size, by_table) = crate::bench_video::video_speed(quick)?;
+                print!("{}\n{}", crate::bench_video::speed_markdown(&by_size), crate::bench_video::speed_markdown(&by_table));
+                Ok(())
+            }
+            "pulse" => {
+                let rows = crate::bench_video::pulse_round_trip(quick, checkpoint.as_deref())?;
+                print!("{}", crate::bench_video::pulse_markdown(&rows));
+                Ok(())
+            }
             "lut" => {
                 let rows = crate::bench::lut_vs_analytic(cli.backend, quick)?;
                 print!("{}", crate::bench::lut_table_markdown(&rows));
@@ -544,7 +567,7 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             other => Err(Error::invalid(
                 "only",
-                format!("`lut`, `train` or `direct-fit`, got `{other}`"),
+                format!("`lut`, `train`, `direct-fit`, `video` or `pulse`, got `{other}`"),
             )),
         },
     }

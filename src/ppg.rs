@@ -328,7 +328,11 @@ impl PpgSource {
     pub fn at_rate(&self, rate_hz: f64, count: usize) -> Result<Vec<f64>> {
         match self {
             Self::Synthetic(s) => Ok(s.generate(rate_hz, count)),
-            Self::Csv { path, rate_hz: r } => resample(&load_csv(path, *r)?, rate_hz, count),
+            Self::Csv { path, rate_hz: r } => resample(&load_csv(path, *r)?, rate_hz, count)
+                .map_err(|e| match e {
+                    Error::Invalid { expected, .. } => Error::input(path, expected),
+                    other => other,
+                }),
         }
     }
 

@@ -166,13 +166,57 @@ pub fn spectrum(x: &[f64], fps: f64) -> (Vec<f64>, Vec<f64>) {
     (f, p)
 }
 
+/// How a heart rate is read off the spectrum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HrEstimator {
+    /// The highest periodogram bin in the pass band.
+    Peak,
+    /// Among the pass band's spectral peaks with at least [`HARMONIC_RATIO`] of the highest
+    /// one's power, the one with the most power at itself plus its 2nd harmonic: a pulse
+    /// whose 2nd harmonic outweighs its fundamental (a peaky wave with a strong reflected
+    /// wave) is read at its heart rate, and weak sub-harmonic noise is never chosen.
+    #[default]
+    Harmonic,
+}
+
+pub const HARMONIC_RATIO: f64 = 0.15;
+
 /// Heart rate (BPM) at the spectral peak inside the pass band.
 pub fn heart_rate(x: &[f64], fps: f64) -> Option<f64> {
+    heart_rate_with(x, fps, HrEstimator::default())
+}
+
+/// Heart rate (BPM) with a chosen estimator.
+pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
     let (f, p) = spectrum(x, fps);
-    let mut best: Option<usize> = None;
-    for k in 1..f.len() - 1 {
-        if f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1 && best.is_none_or(|b| p[k] > p[b]) {
-            best = Some(k);
+    let argmax = |lo: f64, hi: f64| {
+        let mut best: Option<usize> = None;
+        for k in 1..f.len() - 1 {
+            if f[k] >= lo && f[k] <= hi && best.is_none_or(|b| p[k] > p[b]) {
+                best = Some(k);
+            }
+        }
+        best
+    };
+    let mut best = argmax(BAND_HZ.0, BAND_HZ.1);
+    if let (HrEstimator::Harmonic, Some(top)) = (est, best) {
+        // Among the band's local peaks with at least HARMONIC_RATIO of the top power, the one
+        // with the most power at itself plus its 2nd harmonic.
+        let score = |k: usize| {
+            let (lo, hi) = ((2 * k * 97) / 100, ((2 * k * 103) / 100).min(p.len() - 1));
+            p[k] + p[lo..=hi].iter().cloned().fold(0.0, f64::max)
+        };
+        for k in 1..f.len() - 1 {
+            if f[k] >= BAND_HZ.0
+                && f[k] <= BAND_HZ.1
+                && p[k] >= p[k - 1]
+                && p[k] >= p[k + 1]
+                && p[k] >= HARMONIC_RATIO * p[top]
+                && best.is_none_or(|b| score(k) > score(b))
+            {
+                best = Some(k);
+            }
         }
     }
     let k = best?;
@@ -229,6 +273,7 @@ pub struct Metrics {
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodResult {
     pub method: Method,
+    pub hr_estimator: HrEstimator,
     pub clip_hr_bpm: Option<f64>,
     pub windows: Vec<Window>,
     pub metrics: Option<Metrics>,
@@ -238,7 +283,14 @@ pub const HR_WINDOW_S: f64 = 30.0;
 pub const HR_STRIDE_S: f64 = 1.0;
 
 /// Run one method over mean-RGB frames, with an optional ground-truth PPG at the same rate.
-pub fn analyse(rgb: &[[f64; 3]], fps: f64, method: Method, gt: Option<&[f64]>) -> Result<MethodResult> {
+pub fn analyse(
+    rgb: &[[f64; 3]],
+    fps: f64,
+    method: Method,
+    gt: Option<&[f64]>,
+    est: HrEstimator,
+) -> Result<MethodResult> {
+    let heart_rate = |x: &[f64], fps: f64| heart_rate_with(x, fps, est);
     let pulse = bandpass(&trace(rgb, fps, method), fps)?;
     let gt = match gt {
         Some(g) => {
@@ -288,6 +340,7 @@ pub fn analyse(rgb: &[[f64; 3]], fps: f64, method: Method, gt: Option<&[f64]>) -
     });
     Ok(MethodResult {
         method,
+        hr_estimator: est,
         clip_hr_bpm: heart_rate(&pulse, fps),
         windows,
         metrics,
@@ -302,8 +355,9 @@ mod tests {
         (0..n)
             .map(|i| {
                 let s = (std::f64::consts::TAU * hr / 60.0 * i as f64 / fps).sin();
-                // A blood-like change: green dips most, red least.
-                [0.6 - 0.2 * amp * s, 0.4 - amp * s, 0.3 - 0.7 * amp * s]
+                // The skin pulse signature of de Haan & van Leest (2014): relative amplitudes
+                // 0.33 : 0.77 : 0.53 in R : G : B.
+                [0.6 * (1.0 + 0.33 * amp * s), 0.4 * (1.0 + 0.77 * amp * s), 0.3 * (1.0 + 0.53 * amp * s)]
             })
             .collect()
     }
@@ -316,7 +370,7 @@ mod tests {
             .map(|i| (std::f64::consts::TAU * 75.0 / 60.0 * i as f64 / fps).sin())
             .collect();
         for m in METHODS {
-            let r = analyse(&rgb, fps, m, Some(&gt)).unwrap();
+            let r = analyse(&rgb, fps, m, Some(&gt), HrEstimator::Peak).unwrap();
             let met = r.metrics.unwrap();
             assert!(met.hr_mae_bpm < 0.5, "{m:?}: {}", met.hr_mae_bpm);
             assert!(met.waveform_pearson_r.unwrap().abs() > 0.95, "{m:?}");
@@ -346,7 +400,7 @@ mod tests {
         let fps = 30.0;
         let flat = vec![[0.0, 0.0, 0.0]; 900];
         for m in METHODS {
-            let r = analyse(&flat, fps, m, None).unwrap();
+            let r = analyse(&flat, fps, m, None, HrEstimator::Harmonic).unwrap();
             assert!(r.clip_hr_bpm.is_none_or(|h| h.is_finite()));
         }
         let zc: Vec<[f64; 3]> = (0..900).map(|i| {
@@ -354,7 +408,7 @@ mod tests {
             [s, -s, 0.5 * s]
         }).collect();
         for m in METHODS {
-            let r = analyse(&zc, fps, m, None).unwrap();
+            let r = analyse(&zc, fps, m, None, HrEstimator::Harmonic).unwrap();
             assert!(r.clip_hr_bpm.is_none_or(|h| h.is_finite()));
         }
     }

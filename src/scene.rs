@@ -109,6 +109,26 @@ pub struct VideoEffects {
     pub quantize_bits: Option<u8>,
     pub intensity: Option<Intensity>,
     pub motion: Option<Motion>,
+    pub exposure: Option<Exposure>,
+}
+
+/// Exposure set once per video (a locked auto-exposure): one gain so the mean skin luminance
+/// of the unmodulated face is `target` (linear), before noise, so a longer exposure collects
+/// more photons. At most `max_gain`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Exposure {
+    pub target: f64,
+    pub max_gain: f64,
+}
+
+impl Default for Exposure {
+    fn default() -> Self {
+        Self {
+            target: 0.18,
+            max_gain: 64.0,
+        }
+    }
 }
 
 /// Sensor noise in linear camera values: shot (Poisson, as a Gaussian of variance v / full
@@ -185,6 +205,18 @@ impl VideoEffects {
                     return bad(k, format!("a value in [{lo}, {hi}], got {v}"));
                 }
             }
+        }
+        if let Some(e) = &self.exposure
+            && !(e.target.is_finite()
+                && e.target > 0.0
+                && e.target <= 1.0
+                && e.max_gain.is_finite()
+                && e.max_gain >= 1.0)
+        {
+            return bad(
+                "video.exposure",
+                format!("target in (0, 1] and max_gain ≥ 1, got {} and {}", e.target, e.max_gain),
+            );
         }
         if let Some(m) = &self.motion
             && !(m.step_px.is_finite()

@@ -84,16 +84,10 @@ impl Source {
             .map(|&m| m > 0.5)
             .collect();
         let grid = Grid::new(scene.spectral.step_nm)?;
-        let weights: [f64; N_ILLUMINANTS] = truth.light_weights.clone().try_into().map_err(|_| {
-            Error::input(&json_path, format!("{N_ILLUMINANTS} light_weights"))
+        let (light, cam) = light_and_camera(&truth, &grid).map_err(|e| match e {
+            Error::Invalid { expected, .. } => Error::input(&json_path, expected),
+            other => other,
         })?;
-        let light = LightBasis::new(&grid)?.mixture(&weights, truth.cct_k);
-        let db = CameraDatabase::load()?;
-        let cam = match (&truth.camera_name, truth.camera_b) {
-            (Some(n), _) => camera::named_sensitivities(&db, db.find(n)?, &grid, true),
-            (None, Some(b)) => CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &grid),
-            (None, None) => return Err(Error::input(&json_path, "a camera_name or camera_b")),
-        };
         Ok(Self {
             id,
             size,
@@ -106,6 +100,23 @@ impl Source {
             describe: json!({ "truth": spec.display().to_string(), "skin_type": truth.skin_type,
                               "light_weights": truth.light_weights, "cct_k": truth.cct_k,
                               "camera_b": truth.camera_b, "camera_name": truth.camera_name }),
+        })
+    }
+
+    /// A simulated sample held in memory, seen with its true light and camera.
+    pub fn from_sample(sample: &crate::simulate::Sample, size: usize, scene: &Scene) -> Result<Self> {
+        let grid = Grid::new(scene.spectral.step_nm)?;
+        let (light, camera) = light_and_camera(&sample.truth, &grid)?;
+        Ok(Self {
+            id: sample.truth.id.clone(),
+            size,
+            fmel: sample.fmel.iter().map(|&v| v as f64).collect(),
+            fblood: sample.fblood.iter().map(|&v| v as f64).collect(),
+            mask: sample.mask.clone(),
+            grid,
+            light,
+            camera,
+            describe: json!({ "sample": sample.truth }),
         })
     }
 
@@ -171,6 +182,23 @@ impl Source {
         }
         (self.fmel, self.fblood, self.mask, self.size) = (fmel, fblood, mask, size);
     }
+}
+
+/// The light spectrum and camera of a simulated truth record, on `grid`.
+pub fn light_and_camera(truth: &Truth, grid: &Grid) -> Result<(Vec<f64>, Rgb<Vec<f64>>)> {
+    let weights: [f64; N_ILLUMINANTS] = truth
+        .light_weights
+        .clone()
+        .try_into()
+        .map_err(|_| Error::invalid("light_weights", format!("{N_ILLUMINANTS} light weights")))?;
+    let light = LightBasis::new(grid)?.mixture(&weights, truth.cct_k);
+    let db = CameraDatabase::load()?;
+    let cam = match (&truth.camera_name, truth.camera_b) {
+        (Some(n), _) => camera::named_sensitivities(&db, db.find(n)?, grid, true),
+        (None, Some(b)) => CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, grid),
+        (None, None) => return Err(Error::invalid("camera", "a camera_name or camera_b")),
+    };
+    Ok((light, cam))
 }
 
 /// Bilinear sample of a square map at pixel coordinates (x, y), clamped at the edges.
@@ -453,6 +481,8 @@ pub struct Plan<'a> {
     pub seed: u64,
     pub offsets: Vec<(f64, f64)>,
     pub intensity: Vec<f64>,
+    /// The exposure gain (1 without `[video.exposure]`).
+    pub exposure_gain: f64,
 }
 
 impl<'a> Plan<'a> {
@@ -483,7 +513,22 @@ impl<'a> Plan<'a> {
                 .collect(),
             None => Vec::new(),
         };
-        Self { source, scale, fps, effects, seed, offsets, intensity }
+        Self { source, scale, fps, effects, seed, offsets, intensity, exposure_gain: 1.0 }
+    }
+
+    /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
+    pub fn expose(&mut self, lookup: &dyn Fn(f64, f64) -> [f64; 3]) {
+        if let Some(e) = &self.effects.exposure {
+            let src = self.source;
+            let (mut y, mut n) = (0.0, 0usize);
+            for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
+                let c = lookup(src.fmel[k], src.fblood[k]);
+                y += 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+                n += 1;
+            }
+            let mean = y / n.max(1) as f64;
+            self.exposure_gain = if mean > 0.0 { (e.target / mean).min(e.max_gain) } else { e.max_gain };
+        }
     }
 
     /// Frame `k` as encoded sRGB values in [0, 1], [H·W·3].
@@ -491,7 +536,7 @@ impl<'a> Plan<'a> {
         let src = self.source;
         let n = src.size;
         let s = self.scale[k];
-        let gain = self.intensity.get(k).copied().unwrap_or(1.0);
+        let gain = self.exposure_gain * self.intensity.get(k).copied().unwrap_or(1.0);
         let offset = self.offsets.get(k).copied();
         let mut out = vec![0f32; n * n * 3];
         let mut rng = self.effects.noise.as_ref().map(|_| {
@@ -651,11 +696,12 @@ pub fn synthesize(
         }
         e
     });
-    let plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
+    let mut plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
     let lookup: Box<dyn Fn(f64, f64) -> [f64; 3] + Sync> = match &table {
         Some(t) => Box::new(move |m, b| t.rgb(m, b)),
         None => Box::new(|m, b| spectral.rgb(m, b)),
     };
+    plan.expose(lookup.as_ref());
 
     let staged = StagedDir::new(&job.out, force)?;
     let root = staged.path().to_path_buf();
@@ -724,6 +770,7 @@ pub fn synthesize(
             "ppg": ppg.describe(),
             "frames": frames, "fps": job.fps, "size": n,
             "render_path": path_name,
+            "exposure_gain": plan.exposure_gain,
             "table_size": table.as_ref().map(|t| t.size),
             "table_spot_check_max_abs_err_linear": table_err,
             "outputs": { "frames": "frames/frame_NNNNN.png, sRGB-encoded", "ppg.csv": "ground truth at the video rate: the PPG and the blood scale applied to frame k",
