@@ -34,7 +34,10 @@ fn max_err(source: &Source, scales: &[f64], a: &dyn Fn(f64, f64) -> [f64; 3], b:
     let mut e: f64 = 0.0;
     for &s in scales {
         for k in (0..source.fmel.len()).filter(|&k| source.mask[k]) {
-            let (x, y) = (a(source.fmel[k], source.fblood[k] * s), b.rgb(source.fmel[k], source.fblood[k] * s));
+            let (x, y) = (
+                a(source.fmel[k], source.fblood[k] * s),
+                b.rgb(source.fmel[k], source.fblood[k] * s),
+            );
             e = (0..3).fold(e, |acc, c| acc.max((x[c] - y[c]).abs()));
         }
     }
@@ -78,8 +81,22 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
         let fps_full = frames_full as f64 / t0.elapsed().as_secs_f64();
         std::hint::black_box(sink);
         let err = max_err(&source, &scale[..frames_full.max(3)], &look, &spectral);
-        by_size.push(SpeedRow { size, path: "table 128".into(), build_ms, frames: frames_table, fps: fps_table, max_abs_err: Some(err) });
-        by_size.push(SpeedRow { size, path: "full".into(), build_ms: 0.0, frames: frames_full, fps: fps_full, max_abs_err: None });
+        by_size.push(SpeedRow {
+            size,
+            path: "table 128".into(),
+            build_ms,
+            frames: frames_table,
+            fps: fps_table,
+            max_abs_err: Some(err),
+        });
+        by_size.push(SpeedRow {
+            size,
+            path: "full".into(),
+            build_ms: 0.0,
+            frames: frames_full,
+            fps: fps_full,
+            max_abs_err: None,
+        });
         if size == 128 {
             for n in [16usize, 32, 64, 128, 256, 512] {
                 let t0 = Instant::now();
@@ -94,7 +111,14 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
                 let fps = frames as f64 / t0.elapsed().as_secs_f64();
                 std::hint::black_box(sink);
                 let err = max_err(&source, &scale[..3], &look, &spectral);
-                by_table.push(SpeedRow { size, path: format!("table {n}"), build_ms, frames, fps, max_abs_err: Some(err) });
+                by_table.push(SpeedRow {
+                    size,
+                    path: format!("table {n}"),
+                    build_ms,
+                    frames,
+                    fps,
+                    max_abs_err: Some(err),
+                });
             }
         }
     }
@@ -102,7 +126,9 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
 }
 
 pub fn speed_markdown(rows: &[SpeedRow]) -> String {
-    let mut s = String::from("| size | path | build ms | frames timed | frames/s (1 thread) | max abs err vs full (linear) |\n|---|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| size | path | build ms | frames timed | frames/s (1 thread) | max abs err vs full (linear) |\n|---|---|---|---|---|---|\n",
+    );
     for r in rows {
         s += &format!(
             "| {} | {} | {:.1} | {} | {:.2} | {} |\n",
@@ -111,7 +137,9 @@ pub fn speed_markdown(rows: &[SpeedRow]) -> String {
             r.build_ms,
             r.frames,
             r.fps,
-            r.max_abs_err.map(|e| format!("{e:.1e}")).unwrap_or_else(|| "—".into())
+            r.max_abs_err
+                .map(|e| format!("{e:.1e}"))
+                .unwrap_or_else(|| "—".into())
         );
     }
     s
@@ -140,10 +168,20 @@ impl Drop for TempDir {
     }
 }
 
-fn run_job(job: &Job, case: &str, skin: u8, scene_name: &str, rows: &mut Vec<PulseRow>) -> Result<()> {
+fn run_job(
+    job: &Job,
+    case: &str,
+    skin: u8,
+    scene_name: &str,
+    rows: &mut Vec<PulseRow>,
+) -> Result<()> {
     crate::video::synthesize(job, true, crate::backend::Backend::Flex, false)?;
     let rgb = crate::video::mean_rgb(&job.out, None)?;
-    let gt = crate::ppg::PpgSource::Csv { path: job.out.join("ppg.csv"), rate_hz: None }.at_rate(job.fps, rgb.len())?;
+    let gt = crate::ppg::PpgSource::Csv {
+        path: job.out.join("ppg.csv"),
+        rate_hz: None,
+    }
+    .at_rate(job.fps, rgb.len())?;
     let gt_bp = crate::pulse::bandpass(&gt, job.fps)?;
     let ppg_name = Path::new(&job.ppg)
         .file_stem()
@@ -151,7 +189,9 @@ fn run_job(job: &Job, case: &str, skin: u8, scene_name: &str, rows: &mut Vec<Pul
         .unwrap_or_else(|| job.ppg.clone());
     for m in METHODS {
         let r = crate::pulse::analyse(&rgb, job.fps, m, Some(&gt), HrEstimator::Harmonic)?;
-        let met = r.metrics.ok_or_else(|| Error::Internal("metrics with a ground truth".into()))?;
+        let met = r
+            .metrics
+            .ok_or_else(|| Error::Internal("metrics with a ground truth".into()))?;
         rows.push(PulseRow {
             case: case.into(),
             skin_type: FITZPATRICK_NAMES[skin as usize - 1].into(),
@@ -175,19 +215,33 @@ fn run_job(job: &Job, case: &str, skin: u8, scene_name: &str, rows: &mut Vec<Pul
 /// two shipped recordings, the `webcam` and `noise` scenes, a negative control (no modulation)
 /// per type, and, with a checkpoint, the round trip through `decompose`.
 pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<PulseRow>> {
-    let root = TempDir(std::env::temp_dir().join(format!("biofacenet-bench-pulse-{}", std::process::id())));
+    let root = TempDir(
+        std::env::temp_dir().join(format!("biofacenet-bench-pulse-{}", std::process::id())),
+    );
     let size = if quick { 64 } else { 128 };
     let seconds = if quick { 40.0 } else { 70.0 };
     let sim_dir = root.0.join("sim");
     let truths = crate::simulate::simulate(
         &sim_dir,
         &Scene::default(),
-        &crate::simulate::SimulateOptions { count: 6, size, seed: 2027, force: true, progress: false },
+        &crate::simulate::SimulateOptions {
+            count: 6,
+            size,
+            seed: 2027,
+            force: true,
+            progress: false,
+        },
     )?;
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join("ppg");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("data")
+        .join("ppg");
     let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
     let recordings = ["heartpy_data2_117hz.csv", "heartpy_data3_100hz.csv"];
-    let scenes: &[&str] = if quick { &["video_webcam"] } else { &["video_webcam", "video_noise"] };
+    let scenes: &[&str] = if quick {
+        &["video_webcam"]
+    } else {
+        &["video_webcam", "video_noise"]
+    };
     let mut rows = Vec::new();
     let job = |out: PathBuf, ppg: String, scene: &str, seed: u64, modulation: Modulation| Job {
         out,
@@ -207,20 +261,40 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         path: RenderPath::Auto,
         table_size: 128,
     };
-    let depth = Modulation::Depth { depth: crate::video::DEFAULT_DEPTH };
+    let depth = Modulation::Depth {
+        depth: crate::video::DEFAULT_DEPTH,
+    };
     for (i, t) in truths.iter().enumerate() {
         for scene in scenes {
             for rec in recordings {
-                let mut j = job(root.0.join("v"), data.join(rec).display().to_string(), scene, i as u64, depth);
+                let mut j = job(
+                    root.0.join("v"),
+                    data.join(rec).display().to_string(),
+                    scene,
+                    i as u64,
+                    depth,
+                );
                 j.truth = Some(sim_dir.join(&t.id));
                 run_job(&j, "pulse", t.skin_type, scene, &mut rows)?;
             }
         }
-        let mut j = job(root.0.join("v"), data.join(recordings[0]).display().to_string(), scenes[0], i as u64, Modulation::None);
+        let mut j = job(
+            root.0.join("v"),
+            data.join(recordings[0]).display().to_string(),
+            scenes[0],
+            i as u64,
+            Modulation::None,
+        );
         j.truth = Some(sim_dir.join(&t.id));
         run_job(&j, "negative control", t.skin_type, scenes[0], &mut rows)?;
         if let Some(run) = checkpoint {
-            let mut j = job(root.0.join("v"), data.join(recordings[0]).display().to_string(), scenes[0], i as u64, depth);
+            let mut j = job(
+                root.0.join("v"),
+                data.join(recordings[0]).display().to_string(),
+                scenes[0],
+                i as u64,
+                depth,
+            );
             j.albedo = Some(sim_dir.join("albedo").join(format!("{}.png", t.id)));
             j.checkpoint = Some(run.to_path_buf());
             j.size = Some(size);
@@ -234,26 +308,59 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
 pub fn pulse_markdown(rows: &[PulseRow]) -> String {
     let mut keys: Vec<(String, String, String, String, Method)> = Vec::new();
     for r in rows {
-        let k = (r.case.clone(), r.scene.clone(), r.ppg.clone(), r.group.clone(), r.method);
+        let k = (
+            r.case.clone(),
+            r.scene.clone(),
+            r.ppg.clone(),
+            r.group.clone(),
+            r.method,
+        );
         if !keys.contains(&k) {
             keys.push(k);
         }
     }
-    let mut s = String::from("| case | scene | PPG | group | method | HR MAE (BPM) | max MAE in group | mean \\|r\\| | mean SNR (dB) |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| case | scene | PPG | group | method | HR MAE (BPM) | max MAE in group | mean \\|r\\| | mean SNR (dB) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
     for k in keys {
         let sel: Vec<&PulseRow> = rows
             .iter()
-            .filter(|r| (r.case.clone(), r.scene.clone(), r.ppg.clone(), r.group.clone(), r.method) == k)
+            .filter(|r| {
+                (
+                    r.case.clone(),
+                    r.scene.clone(),
+                    r.ppg.clone(),
+                    r.group.clone(),
+                    r.method,
+                ) == k
+            })
             .collect();
         let n = sel.len() as f64;
         let mae = sel.iter().map(|r| r.hr_mae_bpm).sum::<f64>() / n;
         let max_mae = sel.iter().map(|r| r.hr_mae_bpm).fold(0.0, f64::max);
-        let rr: Vec<f64> = sel.iter().filter_map(|r| r.waveform_r.map(f64::abs)).collect();
+        let rr: Vec<f64> = sel
+            .iter()
+            .filter_map(|r| r.waveform_r.map(f64::abs))
+            .collect();
         let snr: Vec<f64> = sel.iter().filter_map(|r| r.snr_db).collect();
-        let avg = |v: &[f64]| if v.is_empty() { "—".to_string() } else { format!("{:.2}", v.iter().sum::<f64>() / v.len() as f64) };
+        let avg = |v: &[f64]| {
+            if v.is_empty() {
+                "—".to_string()
+            } else {
+                format!("{:.2}", v.iter().sum::<f64>() / v.len() as f64)
+            }
+        };
         s += &format!(
             "| {} | {} | {} | {} | {:?} | {:.2} | {:.2} | {} | {} |\n",
-            k.0, k.1, k.2, k.3, k.4, mae, max_mae, avg(&rr), avg(&snr)
+            k.0,
+            k.1,
+            k.2,
+            k.3,
+            k.4,
+            mae,
+            max_mae,
+            avg(&rr),
+            avg(&snr)
         );
     }
     s

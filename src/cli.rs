@@ -507,11 +507,20 @@ pub fn run(cli: Cli) -> Result<()> {
                 }
             };
             if !(fps.is_finite() && fps > 0.0) {
-                return Err(Error::invalid("--fps", format!("a positive frame rate, got {fps}")));
+                return Err(Error::invalid(
+                    "--fps",
+                    format!("a positive frame rate, got {fps}"),
+                ));
             }
             let rgb = crate::video::mean_rgb(&video, mask.as_deref())?;
             let gt = match &gt {
-                Some(p) => Some(crate::ppg::PpgSource::Csv { path: p.clone(), rate_hz: None }.at_rate(fps, rgb.len())?),
+                Some(p) => Some(
+                    crate::ppg::PpgSource::Csv {
+                        path: p.clone(),
+                        rate_hz: None,
+                    }
+                    .at_rate(fps, rgb.len())?,
+                ),
                 None => None,
             };
             let mut results = Vec::new();
@@ -536,7 +545,11 @@ pub fn run(cli: Cli) -> Result<()> {
         } => match only.as_str() {
             "video" => {
                 let (by_size, by_table) = crate::bench_video::video_speed(quick)?;
-                print!("{}\n{}", crate::bench_video::speed_markdown(&by_size), crate::bench_video::speed_markdown(&by_table));
+                print!(
+                    "{}\n{}",
+                    crate::bench_video::speed_markdown(&by_size),
+                    crate::bench_video::speed_markdown(&by_table)
+                );
                 Ok(())
             }
             "pulse" => {

@@ -108,7 +108,10 @@ impl Decomposer {
         let fmel = masked(to_vec(dec.fmel));
         let fblood = masked(to_vec(dec.fblood));
         if fmel.iter().chain(&fblood).any(|v| !v.is_finite()) {
-            return Err(Error::Internal(format!("{}: non-finite maps", file.display())));
+            return Err(Error::Internal(format!(
+                "{}: non-finite maps",
+                file.display()
+            )));
         }
         let recon = to_vec(dec.linear_srgb);
         let recon_hwc: Vec<f64> = (0..n)

@@ -24,41 +24,55 @@ impl Signal {
 /// Read a PPG CSV: a header with `time_s` and `ppg` columns (others ignored), or a single
 /// numeric column sampled at `rate_hz`. `time_s` must start near 0 and be uniform to 1 %.
 pub fn load_csv(path: &Path, rate_hz: Option<f64>) -> Result<Signal> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let data_err = |line: usize, expected: String| Error::Data {
         file: path.display().to_string(),
         line,
         expected,
     };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((first_no, first)) = lines.next() else {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(bytes.as_slice());
+    let mut records = Vec::new();
+    for rec in reader.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map(|p| p.line() as usize).unwrap_or(0);
+            data_err(line, format!("UTF-8 CSV ({e})"))
+        })?;
+        let line = rec.position().map(|p| p.line() as usize).unwrap_or(0);
+        if rec.iter().all(str::is_empty) {
+            continue;
+        }
+        records.push((line, rec));
+    }
+    let Some((first_no, first)) = records.first().cloned() else {
         return Err(data_err(1, "a PPG CSV with at least one row".into()));
     };
-    let header: Vec<String> = first.split(',').map(|c| c.trim().to_lowercase()).collect();
+    let header: Vec<String> = first.iter().map(|c| c.to_lowercase()).collect();
     let is_header = header.iter().any(|c| c.parse::<f64>().is_err());
-    let (time_col, ppg_col, mut rows): (Option<usize>, usize, Vec<(usize, &str)>) = if is_header {
-        let ppg = header.iter().position(|c| c == "ppg");
-        let time = header.iter().position(|c| c == "time_s");
-        match (ppg, time, header.len()) {
-            (Some(p), t, _) => (t, p, Vec::new()),
-            (None, None, 1) => (None, 0, Vec::new()),
-            _ => {
-                return Err(data_err(
-                    first_no,
-                    format!(
-                        "a header with columns `time_s,ppg` (or one column with --ppg-rate), got `{first}`"
-                    ),
-                ));
+    let (time_col, ppg_col, rows): (Option<usize>, usize, &[(usize, csv::StringRecord)]) =
+        if is_header {
+            let ppg = header.iter().position(|c| c == "ppg");
+            let time = header.iter().position(|c| c == "time_s");
+            match (ppg, time, header.len()) {
+                (Some(p), t, _) => (t, p, &records[1..]),
+                (None, None, 1) => (None, 0, &records[1..]),
+                _ => {
+                    return Err(data_err(
+                        first_no,
+                        format!(
+                            "a header with columns `time_s,ppg` (or one column with --ppg-rate), got `{}`",
+                            header.join(",")
+                        ),
+                    ));
+                }
             }
-        }
-    } else {
-        (None, 0, vec![(first_no, first)])
-    };
-    rows.extend(lines);
+        } else {
+            (None, 0, &records[..])
+        };
     if time_col.is_none() && rate_hz.is_none() {
         return Err(data_err(
             first_no,
@@ -67,12 +81,12 @@ pub fn load_csv(path: &Path, rate_hz: Option<f64>) -> Result<Signal> {
     }
     let mut times = Vec::new();
     let mut values = Vec::with_capacity(rows.len());
-    for (no, line) in rows {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+    for (no, rec) in rows {
+        let no = *no;
         let cell = |c: usize, what: &str| -> Result<f64> {
-            let s = cells.get(c).ok_or_else(|| {
-                data_err(no, format!("a `{what}` value in column {}", c + 1))
-            })?;
+            let s = rec
+                .get(c)
+                .ok_or_else(|| data_err(no, format!("a `{what}` value in column {}", c + 1)))?;
             let v: f64 = s
                 .parse()
                 .map_err(|_| data_err(no, format!("a number for `{what}`, got `{s}`")))?;
@@ -126,7 +140,10 @@ pub fn load_csv(path: &Path, rate_hz: Option<f64>) -> Result<Signal> {
             {
                 return Err(Error::invalid(
                     "--ppg-rate",
-                    format!("the rate of `time_s` ({:.4} Hz) or no --ppg-rate, got {r}", 1.0 / dt),
+                    format!(
+                        "the rate of `time_s` ({:.4} Hz) or no --ppg-rate, got {r}",
+                        1.0 / dt
+                    ),
                 ));
             }
             1.0 / dt
@@ -205,7 +222,10 @@ impl Synthetic {
     /// Parse `synthetic:hr=72,hrv=0.03,notch=0.4,resp=15,resp_depth=0.1,seed=1` (all optional).
     pub fn parse(spec: &str) -> Result<Self> {
         let rest = spec.strip_prefix("synthetic").ok_or_else(|| {
-            Error::invalid("--ppg", format!("a CSV file or synthetic:hr=BPM,..., got `{spec}`"))
+            Error::invalid(
+                "--ppg",
+                format!("a CSV file or synthetic:hr=BPM,..., got `{spec}`"),
+            )
         })?;
         let mut s = Synthetic {
             hr_bpm: 72.0,
@@ -218,10 +238,16 @@ impl Synthetic {
         let rest = rest.strip_prefix(':').unwrap_or(rest);
         for kv in rest.split(',').filter(|p| !p.trim().is_empty()) {
             let (k, v) = kv.split_once('=').ok_or_else(|| {
-                Error::invalid("--ppg", format!("key=value pairs after `synthetic:`, got `{kv}`"))
+                Error::invalid(
+                    "--ppg",
+                    format!("key=value pairs after `synthetic:`, got `{kv}`"),
+                )
             })?;
             let v: f64 = v.trim().parse().map_err(|_| {
-                Error::invalid(format!("--ppg {}", k.trim()), format!("a number, got `{v}`"))
+                Error::invalid(
+                    format!("--ppg {}", k.trim()),
+                    format!("a number, got `{v}`"),
+                )
             })?;
             match k.trim() {
                 "hr" => s.hr_bpm = v,
@@ -357,7 +383,15 @@ mod tests {
         let x: Vec<f64> = (0..(fs * 20.0) as usize)
             .map(|i| (std::f64::consts::TAU * f * i as f64 / fs).sin() + 2.0)
             .collect();
-        let y = resample(&Signal { rate_hz: fs, samples: x }, 30.0, 500).unwrap();
+        let y = resample(
+            &Signal {
+                rate_hz: fs,
+                samples: x,
+            },
+            30.0,
+            500,
+        )
+        .unwrap();
         let err = y
             .iter()
             .enumerate()
@@ -370,7 +404,10 @@ mod tests {
 
     #[test]
     fn resampling_needs_the_whole_span() {
-        let s = Signal { rate_hz: 100.0, samples: vec![1.0; 100] };
+        let s = Signal {
+            rate_hz: 100.0,
+            samples: vec![1.0; 100],
+        };
         assert!(resample(&s, 30.0, 60).is_err());
         assert!(resample(&s, 30.0, 30).is_ok());
     }
@@ -382,12 +419,17 @@ mod tests {
         assert_eq!(a, s.generate(30.0, 1800));
         assert!(a.iter().all(|v| *v > 0.5 && v.is_finite()));
         // Count systolic peaks: local maxima above the midpoint.
-        let (lo, hi) = a.iter().fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+        let (lo, hi) = a
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
         let mid = 0.5 * (lo + hi);
         let peaks = (1..a.len() - 1)
             .filter(|&i| a[i] > mid && a[i] >= a[i - 1] && a[i] > a[i + 1])
             .count();
-        assert!((85..=95).contains(&peaks), "{peaks} beats in 60 s at 90 BPM");
+        assert!(
+            (85..=95).contains(&peaks),
+            "{peaks} beats in 60 s at 90 BPM"
+        );
         assert!(Synthetic::parse("synthetic:hr=10").is_err());
         assert!(Synthetic::parse("synthetic:bpm=60").is_err());
     }

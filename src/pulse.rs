@@ -14,9 +14,7 @@
 //! 0.6–3.3 Hz, in dB.
 
 use rustfft::{FftPlanner, num_complex::Complex};
-use sci_rs::signal::filter::design::{
-    DigitalFilter, FilterBandType, FilterOutputType, butter_dyn,
-};
+use sci_rs::signal::filter::design::{DigitalFilter, FilterBandType, FilterOutputType, butter_dyn};
 use sci_rs::signal::filter::sosfiltfilt_dyn;
 use serde::Serialize;
 
@@ -81,7 +79,10 @@ pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
     if x.len() <= pad {
         return Err(Error::invalid(
             "video",
-            format!("more than {pad} frames for the band-pass filter, got {}", x.len()),
+            format!(
+                "more than {pad} frames for the band-pass filter, got {}",
+                x.len()
+            ),
         ));
     }
     let m = mean(x);
@@ -107,7 +108,8 @@ pub fn trace(rgb: &[[f64; 3]], fps: f64, method: Method) -> Vec<f64> {
             let mut start = 0;
             while start + l <= n {
                 let w = &rgb[start..start + l];
-                let mu: [f64; 3] = std::array::from_fn(|c| mean(&w.iter().map(|p| p[c]).collect::<Vec<_>>()));
+                let mu: [f64; 3] =
+                    std::array::from_fn(|c| mean(&w.iter().map(|p| p[c]).collect::<Vec<_>>()));
                 if mu.iter().any(|m| *m <= 0.0) {
                     start += step.max(1);
                     continue;
@@ -134,7 +136,11 @@ pub fn trace(rgb: &[[f64; 3]], fps: f64, method: Method) -> Vec<f64> {
                 };
                 let ms = mean(&seg);
                 for (i, v) in seg.iter().enumerate() {
-                    let weight = if method == Method::Chrom { hann[i] } else { 1.0 };
+                    let weight = if method == Method::Chrom {
+                        hann[i]
+                    } else {
+                        1.0
+                    };
                     h[start + i] += weight * (v - ms);
                 }
                 start += step.max(1);
@@ -152,7 +158,8 @@ pub fn spectrum(x: &[f64], fps: f64) -> (Vec<f64>, Vec<f64>) {
     let mut buf: Vec<Complex<f64>> = (0..nfft)
         .map(|i| {
             if i < n {
-                let w = 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / (n.max(2) - 1) as f64).cos();
+                let w =
+                    0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / (n.max(2) - 1) as f64).cos();
                 Complex::new((x[i] - m) * w, 0.0)
             } else {
                 Complex::new(0.0, 0.0)
@@ -225,7 +232,11 @@ pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
     }
     let (a, b, c) = (p[k - 1], p[k], p[k + 1]);
     let denom = a - 2.0 * b + c;
-    let shift = if denom.abs() > 0.0 { 0.5 * (a - c) / denom } else { 0.0 };
+    let shift = if denom.abs() > 0.0 {
+        0.5 * (a - c) / denom
+    } else {
+        0.0
+    };
     Some((f[k] + shift.clamp(-0.5, 0.5) * (f[1] - f[0])) * 60.0)
 }
 
@@ -297,7 +308,11 @@ pub fn analyse(
             if g.len() < rgb.len() {
                 return Err(Error::invalid(
                     "--gt",
-                    format!("a ground truth of at least {} samples at the video rate, got {}", rgb.len(), g.len()),
+                    format!(
+                        "a ground truth of at least {} samples at the video rate, got {}",
+                        rgb.len(),
+                        g.len()
+                    ),
                 ));
             }
             Some(bandpass(&g[..rgb.len()], fps)?)
@@ -310,7 +325,9 @@ pub fn analyse(
     let mut start = 0;
     while start + win <= pulse.len() {
         let seg = &pulse[start..start + win];
-        let gt_hr = gt.as_ref().and_then(|g| heart_rate(&g[start..start + win], fps));
+        let gt_hr = gt
+            .as_ref()
+            .and_then(|g| heart_rate(&g[start..start + win], fps));
         windows.push(Window {
             start_s: start as f64 / fps,
             hr_bpm: heart_rate(seg, fps),
@@ -357,7 +374,11 @@ mod tests {
                 let s = (std::f64::consts::TAU * hr / 60.0 * i as f64 / fps).sin();
                 // The skin pulse signature of de Haan & van Leest (2014): relative amplitudes
                 // 0.33 : 0.77 : 0.53 in R : G : B.
-                [0.6 * (1.0 + 0.33 * amp * s), 0.4 * (1.0 + 0.77 * amp * s), 0.3 * (1.0 + 0.53 * amp * s)]
+                [
+                    0.6 * (1.0 + 0.33 * amp * s),
+                    0.4 * (1.0 + 0.77 * amp * s),
+                    0.3 * (1.0 + 0.53 * amp * s),
+                ]
             })
             .collect()
     }
@@ -384,12 +405,20 @@ mod tests {
         let x: Vec<f64> = (0..900)
             .map(|i| {
                 let t = i as f64 / fps;
-                (std::f64::consts::TAU * 1.2 * t).sin() + 5.0 * t + 3.0 * (std::f64::consts::TAU * 6.0 * t).sin()
+                (std::f64::consts::TAU * 1.2 * t).sin()
+                    + 5.0 * t
+                    + 3.0 * (std::f64::consts::TAU * 6.0 * t).sin()
             })
             .collect();
         let y = bandpass(&x, fps).unwrap();
-        let want: Vec<f64> = (0..900).map(|i| (std::f64::consts::TAU * 1.2 * i as f64 / fps).sin()).collect();
-        let err = y[150..750].iter().zip(&want[150..750]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let want: Vec<f64> = (0..900)
+            .map(|i| (std::f64::consts::TAU * 1.2 * i as f64 / fps).sin())
+            .collect();
+        let err = y[150..750]
+            .iter()
+            .zip(&want[150..750])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 0.05, "{err}");
         assert!(bandpass(&x[..10], fps).is_err());
         assert!(bandpass(&x, 4.0).is_err());
@@ -403,10 +432,12 @@ mod tests {
             let r = analyse(&flat, fps, m, None, HrEstimator::Harmonic).unwrap();
             assert!(r.clip_hr_bpm.is_none_or(|h| h.is_finite()));
         }
-        let zc: Vec<[f64; 3]> = (0..900).map(|i| {
-            let s = (i as f64 * 0.3).sin();
-            [s, -s, 0.5 * s]
-        }).collect();
+        let zc: Vec<[f64; 3]> = (0..900)
+            .map(|i| {
+                let s = (i as f64 * 0.3).sin();
+                [s, -s, 0.5 * s]
+            })
+            .collect();
         for m in METHODS {
             let r = analyse(&zc, fps, m, None, HrEstimator::Harmonic).unwrap();
             assert!(r.clip_hr_bpm.is_none_or(|h| h.is_finite()));

@@ -183,10 +183,16 @@ impl VideoEffects {
         let bad = |field: &str, expected: String| Err(Error::invalid(field, expected));
         if let Some(n) = &self.noise {
             if !(n.full_well_e.is_finite() && n.full_well_e >= 1.0) {
-                return bad("video.noise.full_well_e", format!("at least 1 electron, got {}", n.full_well_e));
+                return bad(
+                    "video.noise.full_well_e",
+                    format!("at least 1 electron, got {}", n.full_well_e),
+                );
             }
             if !(n.read_e.is_finite() && n.read_e >= 0.0) {
-                return bad("video.noise.read_e", format!("a non-negative electron count, got {}", n.read_e));
+                return bad(
+                    "video.noise.read_e",
+                    format!("a non-negative electron count, got {}", n.read_e),
+                );
             }
         }
         if let Some(b) = self.quantize_bits
@@ -215,7 +221,10 @@ impl VideoEffects {
         {
             return bad(
                 "video.exposure",
-                format!("target in (0, 1] and max_gain ≥ 1, got {} and {}", e.target, e.max_gain),
+                format!(
+                    "target in (0, 1] and max_gain ≥ 1, got {} and {}",
+                    e.target, e.max_gain
+                ),
             );
         }
         if let Some(m) = &self.motion
@@ -226,7 +235,10 @@ impl VideoEffects {
         {
             return bad(
                 "video.motion",
-                format!("step_px ≥ 0 and max_px in [0, 32], got {} and {}", m.step_px, m.max_px),
+                format!(
+                    "step_px ≥ 0 and max_px in [0, 32], got {} and {}",
+                    m.step_px, m.max_px
+                ),
             );
         }
         Ok(())

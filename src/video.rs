@@ -45,10 +45,16 @@ fn read_map(path: &Path) -> Result<(usize, Vec<f64>)> {
         .map_err(|e| Error::input(path, format!("a float32 [H, W] .npy map ({e})")))?;
     let (h, w) = arr.dim();
     if h != w || h < 8 {
-        return Err(Error::input(path, format!("a square map of at least 8 px, got {h}×{w}")));
+        return Err(Error::input(
+            path,
+            format!("a square map of at least 8 px, got {h}×{w}"),
+        ));
     }
     let v: Vec<f64> = arr.iter().map(|&x| x as f64).collect();
-    if let Some(k) = v.iter().position(|x| !x.is_finite() || *x < 0.0 || *x > 1.0) {
+    if let Some(k) = v
+        .iter()
+        .position(|x| !x.is_finite() || *x < 0.0 || *x > 1.0)
+    {
         return Err(Error::input(
             path,
             format!("volume fractions in [0, 1], got {} at pixel {k}", v[k]),
@@ -104,7 +110,11 @@ impl Source {
     }
 
     /// A simulated sample held in memory, seen with its true light and camera.
-    pub fn from_sample(sample: &crate::simulate::Sample, size: usize, scene: &Scene) -> Result<Self> {
+    pub fn from_sample(
+        sample: &crate::simulate::Sample,
+        size: usize,
+        scene: &Scene,
+    ) -> Result<Self> {
         let grid = Grid::new(scene.spectral.step_nm)?;
         let (light, camera) = light_and_camera(&sample.truth, &grid)?;
         Ok(Self {
@@ -151,8 +161,12 @@ impl Source {
         if let Some(cam) = scene.fixed_camera()? {
             let db = CameraDatabase::load()?;
             self.camera = match cam {
-                FixedCamera::Named(n) => camera::named_sensitivities(&db, db.find(&n)?, &self.grid, true),
-                FixedCamera::Pca(b) => CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &self.grid),
+                FixedCamera::Named(n) => {
+                    camera::named_sensitivities(&db, db.find(&n)?, &self.grid, true)
+                }
+                FixedCamera::Pca(b) => {
+                    CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &self.grid)
+                }
             };
         }
         Ok(())
@@ -186,11 +200,10 @@ impl Source {
 
 /// The light spectrum and camera of a simulated truth record, on `grid`.
 pub fn light_and_camera(truth: &Truth, grid: &Grid) -> Result<(Vec<f64>, Rgb<Vec<f64>>)> {
-    let weights: [f64; N_ILLUMINANTS] = truth
-        .light_weights
-        .clone()
-        .try_into()
-        .map_err(|_| Error::invalid("light_weights", format!("{N_ILLUMINANTS} light weights")))?;
+    let weights: [f64; N_ILLUMINANTS] =
+        truth.light_weights.clone().try_into().map_err(|_| {
+            Error::invalid("light_weights", format!("{N_ILLUMINANTS} light weights"))
+        })?;
     let light = LightBasis::new(grid)?.mixture(&weights, truth.cct_k);
     let db = CameraDatabase::load()?;
     let cam = match (&truth.camera_name, truth.camera_b) {
@@ -246,7 +259,10 @@ pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
         }
         Modulation::Depth { depth } => {
             if !(depth.is_finite() && (0.0..1.0).contains(&depth)) {
-                return Err(Error::invalid("--depth", format!("a depth in [0, 1), got {depth}")));
+                return Err(Error::invalid(
+                    "--depth",
+                    format!("a depth in [0, 1), got {depth}"),
+                ));
             }
             let span = hi - lo;
             if !(span > 1e-12 * (hi.abs() + lo.abs()).max(1e-300)) {
@@ -255,8 +271,7 @@ pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
                     format!("a PPG that varies over the clip, got a constant {lo}"),
                 ));
             }
-            Ok(p
-                .iter()
+            Ok(p.iter()
                 .map(|v| 1.0 + depth * (2.0 * (v - lo) / span - 1.0))
                 .collect())
         }
@@ -283,7 +298,13 @@ impl Spectral {
     }
 
     pub fn rgb(&self, fmel: f64, fblood: f64) -> [f64; 3] {
-        render_pixel(&self.skin.reflectance(fmel, fblood), &self.light, &self.camera, &self.t).linear_srgb
+        render_pixel(
+            &self.skin.reflectance(fmel, fblood),
+            &self.light,
+            &self.camera,
+            &self.t,
+        )
+        .linear_srgb
     }
 }
 
@@ -296,9 +317,17 @@ pub struct RgbTable {
 }
 
 impl RgbTable {
-    pub fn build(spec: &Spectral, size: usize, fmel: (f64, f64), fblood: (f64, f64)) -> Result<Self> {
+    pub fn build(
+        spec: &Spectral,
+        size: usize,
+        fmel: (f64, f64),
+        fblood: (f64, f64),
+    ) -> Result<Self> {
         if size < 2 {
-            return Err(Error::invalid("--table-size", format!("at least 2, got {size}")));
+            return Err(Error::invalid(
+                "--table-size",
+                format!("at least 2, got {size}"),
+            ));
         }
         let axis = |(lo, hi): (f64, f64)| {
             let (a, b) = (lo.max(0.0).cbrt(), hi.max(0.0).cbrt());
@@ -428,9 +457,14 @@ impl Manifest {
             message: e.to_string(),
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
-        let fix = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
-        Ok(m
-            .job
+        let fix = |p: &Path| {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            }
+        };
+        Ok(m.job
             .into_iter()
             .enumerate()
             .map(|(i, mut j)| {
@@ -454,7 +488,10 @@ impl Manifest {
 pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
     let bad = || Error::invalid("--shard", format!("I/N with 0 ≤ I < N, got `{s}`"));
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
-    let (i, n): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
     if n == 0 || i >= n {
         return Err(bad());
     }
@@ -486,7 +523,13 @@ pub struct Plan<'a> {
 }
 
 impl<'a> Plan<'a> {
-    pub fn new(source: &'a Source, scale: &'a [f64], fps: f64, effects: &'a VideoEffects, seed: u64) -> Self {
+    pub fn new(
+        source: &'a Source,
+        scale: &'a [f64],
+        fps: f64,
+        effects: &'a VideoEffects,
+        seed: u64,
+    ) -> Self {
         let t_frames = scale.len();
         let offsets = match &effects.motion {
             Some(m) => {
@@ -508,12 +551,22 @@ impl<'a> Plan<'a> {
                 .map(|k| {
                     let t = k as f64 / fps;
                     let frac = k as f64 / (t_frames.max(2) - 1) as f64;
-                    1.0 + i.flicker * (std::f64::consts::TAU * i.flicker_hz * t).sin() + i.drift * frac
+                    1.0 + i.flicker * (std::f64::consts::TAU * i.flicker_hz * t).sin()
+                        + i.drift * frac
                 })
                 .collect(),
             None => Vec::new(),
         };
-        Self { source, scale, fps, effects, seed, offsets, intensity, exposure_gain: 1.0 }
+        Self {
+            source,
+            scale,
+            fps,
+            effects,
+            seed,
+            offsets,
+            intensity,
+            exposure_gain: 1.0,
+        }
     }
 
     /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
@@ -527,7 +580,11 @@ impl<'a> Plan<'a> {
                 n += 1;
             }
             let mean = y / n.max(1) as f64;
-            self.exposure_gain = if mean > 0.0 { (e.target / mean).min(e.max_gain) } else { e.max_gain };
+            self.exposure_gain = if mean > 0.0 {
+                (e.target / mean).min(e.max_gain)
+            } else {
+                e.max_gain
+            };
         }
     }
 
@@ -557,7 +614,11 @@ impl<'a> Plan<'a> {
                             && (xn as usize) < n
                             && (yn as usize) < n
                             && src.mask[yn as usize * n + xn as usize];
-                        (inside, bilinear(&src.fmel, n, sx, sy), bilinear(&src.fblood, n, sx, sy))
+                        (
+                            inside,
+                            bilinear(&src.fmel, n, sx, sy),
+                            bilinear(&src.fblood, n, sx, sy),
+                        )
                     }
                 };
                 let mut rgb = if inside { lookup(fm, fb * s) } else { [0.0; 3] };
@@ -591,7 +652,9 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 /// The range of fmel and fblood · scale over the masked pixels (and their neighbours, for
 /// motion's bilinear sampling).
 pub fn map_ranges(source: &Source, scale: &[f64]) -> ((f64, f64), (f64, f64)) {
-    let (slo, shi) = scale.iter().fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    let (slo, shi) = scale
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
     let (mut m, mut b) = ((f64::MAX, f64::MIN), (f64::MAX, f64::MIN));
     for k in 0..source.fmel.len() {
         m = (m.0.min(source.fmel[k]), m.1.max(source.fmel[k]));
@@ -618,14 +681,22 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
 /// The mask a pulse tool should average over: the source mask, eroded by the motion bound.
 fn video_mask(source: &Source, effects: &VideoEffects) -> Vec<bool> {
     let n = source.size;
-    let r = effects.motion.as_ref().map(|m| m.max_px.ceil() as isize + 1).unwrap_or(0);
+    let r = effects
+        .motion
+        .as_ref()
+        .map(|m| m.max_px.ceil() as isize + 1)
+        .unwrap_or(0);
     (0..n * n)
         .map(|i| {
             let (x, y) = ((i % n) as isize, (i / n) as isize);
             (-r..=r).all(|dy| {
                 (-r..=r).all(|dx| {
                     let (xx, yy) = (x + dx, y + dy);
-                    xx >= 0 && yy >= 0 && xx < n as isize && yy < n as isize && source.mask[yy as usize * n + xx as usize]
+                    xx >= 0
+                        && yy >= 0
+                        && xx < n as isize
+                        && yy < n as isize
+                        && source.mask[yy as usize * n + xx as usize]
                 })
             })
         })
@@ -645,13 +716,22 @@ pub fn synthesize(
         None => Scene::default(),
     };
     if !(job.fps.is_finite() && (6.0..=1000.0).contains(&job.fps)) {
-        return Err(Error::invalid("--fps", format!("a frame rate in [6, 1000], got {}", job.fps)));
+        return Err(Error::invalid(
+            "--fps",
+            format!("a frame rate in [6, 1000], got {}", job.fps),
+        ));
     }
     if !(job.seconds.is_finite() && job.seconds > 0.0 && job.seconds <= 3600.0) {
-        return Err(Error::invalid("--seconds", format!("a duration in (0, 3600] s, got {}", job.seconds)));
+        return Err(Error::invalid(
+            "--seconds",
+            format!("a duration in (0, 3600] s, got {}", job.seconds),
+        ));
     }
     if job.bits != 8 && job.bits != 16 {
-        return Err(Error::invalid("--bits", format!("8 or 16, got {}", job.bits)));
+        return Err(Error::invalid(
+            "--bits",
+            format!("8 or 16, got {}", job.bits),
+        ));
     }
     let mut source = match (&job.truth, &job.albedo, &job.checkpoint) {
         (Some(t), None, None) => Source::from_truth(t, &scene)?,
@@ -689,7 +769,10 @@ pub fn synthesize(
     // A spot check of the table against the spectral decode on frame 0's maps.
     let table_err = table.as_ref().map(|t| {
         let mut e: f64 = 0.0;
-        for k in (0..source.fmel.len()).filter(|&k| source.mask[k]).step_by(7) {
+        for k in (0..source.fmel.len())
+            .filter(|&k| source.mask[k])
+            .step_by(7)
+        {
             let (fm, fb) = (source.fmel[k], source.fblood[k] * scale[0]);
             let (a, b) = (t.rgb(fm, fb), spectral.rgb(fm, fb));
             e = e.max((0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f64::max));
@@ -709,8 +792,15 @@ pub fn synthesize(
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
     let bar = crate::progress::bar(frames as u64, "synthesize", progress);
     let n = source.size;
-    let threads = std::thread::available_parallelism().map(|v| v.get()).unwrap_or(1).clamp(1, 8);
-    let mut npy: Vec<f32> = if job.npy { vec![0f32; frames * n * n * 3] } else { Vec::new() };
+    let threads = std::thread::available_parallelism()
+        .map(|v| v.get())
+        .unwrap_or(1)
+        .clamp(1, 8);
+    let mut npy: Vec<f32> = if job.npy {
+        vec![0f32; frames * n * n * 3]
+    } else {
+        Vec::new()
+    };
     let chunks: Vec<Result<Vec<(usize, Vec<f32>)>>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|w| {
@@ -720,7 +810,8 @@ pub fn synthesize(
                     for k in (w..frames).step_by(threads) {
                         let f = plan.frame(k, lookup.as_ref());
                         let path = frames_dir.join(format!("frame_{k:05}.png"));
-                        std::fs::write(&path, encode_frame(&f, n, job.bits)?).map_err(|e| Error::io(&path, e))?;
+                        std::fs::write(&path, encode_frame(&f, n, job.bits)?)
+                            .map_err(|e| Error::io(&path, e))?;
                         if job.npy {
                             kept.push((k, f));
                         }
@@ -732,7 +823,10 @@ pub fn synthesize(
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err(Error::Internal("a render thread panicked".into()))))
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(Error::Internal("a render thread panicked".into())))
+            })
             .collect()
     });
     for c in chunks {
@@ -747,17 +841,30 @@ pub fn synthesize(
             .map_err(|e| Error::Internal(e.to_string()))?;
         let path = root.join("video.npy");
         let file = std::fs::File::create(&path).map_err(|e| Error::io(&path, e))?;
-        arr.write_npy(std::io::BufWriter::new(file)).map_err(|e| Error::Internal(e.to_string()))?;
+        arr.write_npy(std::io::BufWriter::new(file))
+            .map_err(|e| Error::Internal(e.to_string()))?;
     }
     let mut csv = String::from("frame,time_s,ppg,fblood_scale\n");
     for k in 0..frames {
-        csv.push_str(&format!("{k},{:.6},{:.9},{:.9}\n", k as f64 / job.fps, p[k], scale[k]));
+        csv.push_str(&format!(
+            "{k},{:.6},{:.9},{:.9}\n",
+            k as f64 / job.fps,
+            p[k],
+            scale[k]
+        ));
     }
     write_atomic(&root.join("ppg.csv"), csv.as_bytes())?;
     let mask = video_mask(&source, &scene.video);
-    let mask_img = image::GrayImage::from_raw(n as u32, n as u32, mask.iter().map(|&m| if m { 255 } else { 0 }).collect())
-        .ok_or_else(|| Error::Internal("mask buffer".into()))?;
-    write_atomic(&root.join("mask.png"), &crate::io::png_bytes(mask_img.into())?)?;
+    let mask_img = image::GrayImage::from_raw(
+        n as u32,
+        n as u32,
+        mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
+    )
+    .ok_or_else(|| Error::Internal("mask buffer".into()))?;
+    write_atomic(
+        &root.join("mask.png"),
+        &crate::io::png_bytes(mask_img.into())?,
+    )?;
     let path_name = if use_table { "table" } else { "full" };
     write_json(
         &root.join("meta.json"),
@@ -793,7 +900,11 @@ pub fn synthesize(
 pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
     let mut frames: Vec<(usize, usize, Vec<f32>)> = Vec::new(); // (h, w, hwc)
     if video.is_dir() {
-        let dir = if video.join("frames").is_dir() { video.join("frames") } else { video.to_path_buf() };
+        let dir = if video.join("frames").is_dir() {
+            video.join("frames")
+        } else {
+            video.to_path_buf()
+        };
         let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
             .map_err(|e| Error::io(&dir, e))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -804,7 +915,8 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
             return Err(Error::input(&dir, "a folder of PNG frames"));
         }
         for f in files {
-            let img = image::open(&f).map_err(|e| Error::input(&f, format!("a PNG frame ({e})")))?;
+            let img =
+                image::open(&f).map_err(|e| Error::input(&f, format!("a PNG frame ({e})")))?;
             let rgb = img.to_rgb32f();
             frames.push((rgb.height() as usize, rgb.width() as usize, rgb.into_raw()));
         }
@@ -815,34 +927,65 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
             .map_err(|e| Error::input(video, format!("a float32 (T, H, W, 3) .npy video ({e})")))?;
         let (t, h, w, c) = arr.dim();
         if c != 3 {
-            return Err(Error::input(video, format!("3 colour channels last, got {c}")));
+            return Err(Error::input(
+                video,
+                format!("3 colour channels last, got {c}"),
+            ));
         }
         for k in 0..t {
-            frames.push((h, w, arr.index_axis(ndarray::Axis(0), k).iter().copied().collect()));
+            frames.push((
+                h,
+                w,
+                arr.index_axis(ndarray::Axis(0), k)
+                    .iter()
+                    .copied()
+                    .collect(),
+            ));
         }
     }
     let (h, w) = (frames[0].0, frames[0].1);
     if let Some(k) = frames.iter().position(|f| f.0 != h || f.1 != w) {
-        return Err(Error::input(video, format!("frames of one size ({w}×{h}); frame {k} differs")));
+        return Err(Error::input(
+            video,
+            format!("frames of one size ({w}×{h}); frame {k} differs"),
+        ));
     }
     let mask_path = mask.map(Path::to_path_buf).or_else(|| {
-        let m = if video.is_dir() { video.join("mask.png") } else { video.with_file_name("mask.png") };
+        let m = if video.is_dir() {
+            video.join("mask.png")
+        } else {
+            video.with_file_name("mask.png")
+        };
         m.is_file().then_some(m)
     });
     let mask: Vec<bool> = match &mask_path {
         Some(p) => {
-            let img = image::open(p).map_err(|e| Error::input(p, format!("a mask PNG ({e})")))?.to_luma8();
+            let img = image::open(p)
+                .map_err(|e| Error::input(p, format!("a mask PNG ({e})")))?
+                .to_luma8();
             if (img.width() as usize, img.height() as usize) != (w, h) {
-                return Err(Error::input(p, format!("a {w}×{h} mask like the frames, got {}×{}", img.width(), img.height())));
+                return Err(Error::input(
+                    p,
+                    format!(
+                        "a {w}×{h} mask like the frames, got {}×{}",
+                        img.width(),
+                        img.height()
+                    ),
+                ));
             }
             img.pixels().map(|p| p[0] > 127).collect()
         }
         // No mask: every pixel that is not black in the first frame.
-        None => (0..h * w).map(|i| frames[0].2[i * 3..i * 3 + 3].iter().any(|v| *v > 0.0)).collect(),
+        None => (0..h * w)
+            .map(|i| frames[0].2[i * 3..i * 3 + 3].iter().any(|v| *v > 0.0))
+            .collect(),
     };
     let count = mask.iter().filter(|m| **m).count();
     if count == 0 {
-        return Err(Error::input(mask_path.as_deref().unwrap_or(video), "at least one skin pixel in the mask"));
+        return Err(Error::input(
+            mask_path.as_deref().unwrap_or(video),
+            "at least one skin pixel in the mask",
+        ));
     }
     Ok(frames
         .iter()

@@ -13,7 +13,17 @@ fn bin() -> Command {
 fn sim(dir: &Path) -> PathBuf {
     let out = dir.join("sim");
     bin()
-        .args(["simulate", "--out", out.to_str().unwrap(), "--count", "6", "--size", "32", "--seed", "5"])
+        .args([
+            "simulate",
+            "--out",
+            out.to_str().unwrap(),
+            "--count",
+            "6",
+            "--size",
+            "32",
+            "--seed",
+            "5",
+        ])
         .assert()
         .success();
     out
@@ -31,7 +41,13 @@ fn stderr(o: &std::process::Output) -> String {
 
 fn pulse(video: &Path, method: &str, gt: bool) -> serde_json::Value {
     let mut cmd = bin();
-    cmd.args(["pulse", "--video", video.to_str().unwrap(), "--method", method]);
+    cmd.args([
+        "pulse",
+        "--video",
+        video.to_str().unwrap(),
+        "--method",
+        method,
+    ]);
     if gt {
         cmd.args(["--gt", video.join("ppg.csv").to_str().unwrap()]);
     }
@@ -49,18 +65,35 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
     let truth = sim.join("sim_00002");
     let run = |out: &Path, seed: &str| {
         let o = synth(&[
-            "--truth", truth.to_str().unwrap(), "--ppg", "synthetic:hr=80", "--seconds", "4",
-            "--scene", scene.to_str().unwrap(), "--seed", seed, "--npy", "--out", out.to_str().unwrap(),
+            "--truth",
+            truth.to_str().unwrap(),
+            "--ppg",
+            "synthetic:hr=80",
+            "--seconds",
+            "4",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--seed",
+            seed,
+            "--npy",
+            "--out",
+            out.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
     };
-    let (a, b, c) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("c"));
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
     run(&a, "1");
     run(&b, "1");
     run(&c, "2");
     let frames: Vec<_> = std::fs::read_dir(a.join("frames")).unwrap().collect();
     assert_eq!(frames.len(), 120);
-    let f = |d: &Path, k: usize| std::fs::read(d.join("frames").join(format!("frame_{k:05}.png"))).unwrap();
+    let f = |d: &Path, k: usize| {
+        std::fs::read(d.join("frames").join(format!("frame_{k:05}.png"))).unwrap()
+    };
     for k in [0, 57, 119] {
         assert_eq!(f(&a, k), f(&b, k), "same seed, same frame {k}");
     }
@@ -68,19 +101,34 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
     let csv = std::fs::read_to_string(a.join("ppg.csv")).unwrap();
     assert_eq!(csv.lines().count(), 121);
     assert!(csv.starts_with("frame,time_s,ppg,fblood_scale\n"));
-    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("meta.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("meta.json")).unwrap()).unwrap();
     assert_eq!(meta["seed"], 1);
     assert_eq!(meta["frames"], 120);
     assert!(meta["versions"]["biofacenet"].is_string());
     assert!(meta["scene"]["video"]["noise"]["full_well_e"].is_number());
-    assert!(meta["table_spot_check_max_abs_err_linear"].as_f64().unwrap() < 1e-4);
+    assert!(
+        meta["table_spot_check_max_abs_err_linear"]
+            .as_f64()
+            .unwrap()
+            < 1e-4
+    );
     // video.npy: (T, H, W, 3) float32 equal to the 8-bit frames.
     let npy = std::fs::read(a.join("video.npy")).unwrap();
     let header = String::from_utf8_lossy(&npy[..128]).to_string();
     assert!(header.contains("(120, 32, 32, 3)"), "{header}");
     assert!(a.join("mask.png").is_file());
     // No overwrite without --force.
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", "synthetic:hr=80", "--seconds", "2", "--out", a.to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        "synthetic:hr=80",
+        "--seconds",
+        "2",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
 }
@@ -95,15 +143,36 @@ fn the_table_path_agrees_with_the_full_spectral_decode() {
         for path in ["table", "full"] {
             let out = tmp.path().join(format!("{id}_{path}"));
             let o = synth(&[
-                "--truth", truth.to_str().unwrap(), "--ppg", "synthetic:hr=70", "--seconds", "1",
-                "--bits", "16", "--path", path, "--out", out.to_str().unwrap(),
+                "--truth",
+                truth.to_str().unwrap(),
+                "--ppg",
+                "synthetic:hr=70",
+                "--seconds",
+                "1",
+                "--bits",
+                "16",
+                "--path",
+                path,
+                "--out",
+                out.to_str().unwrap(),
             ]);
             assert!(o.status.success(), "{}", stderr(&o));
-            let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
+            let meta: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
             assert_eq!(meta["render_path"], path);
-            frames.push(image::open(out.join("frames/frame_00011.png")).unwrap().to_rgb16().into_raw());
+            frames.push(
+                image::open(out.join("frames/frame_00011.png"))
+                    .unwrap()
+                    .to_rgb16()
+                    .into_raw(),
+            );
         }
-        let max = frames[0].iter().zip(&frames[1]).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
+        let max = frames[0]
+            .iter()
+            .zip(&frames[1])
+            .map(|(a, b)| (*a as i32 - *b as i32).abs())
+            .max()
+            .unwrap();
         // 16-bit sRGB codes: the table (128², cube-root axes) is within a few codes of the decode.
         assert!(max <= 4, "{id}: max difference {max} codes of 65535");
     }
@@ -119,22 +188,48 @@ fn pos_recovers_the_pulse_and_the_negative_control_is_detected() {
         let truth = sim.join(id);
         let make = |out: &Path, modulation: &str| {
             let o = synth(&[
-                "--truth", truth.to_str().unwrap(), "--ppg", "synthetic:hr=84,seed=2", "--seconds", "40",
-                "--scene", scene.to_str().unwrap(), "--modulation", modulation, "--size", "48", "--out", out.to_str().unwrap(),
+                "--truth",
+                truth.to_str().unwrap(),
+                "--ppg",
+                "synthetic:hr=84,seed=2",
+                "--seconds",
+                "40",
+                "--scene",
+                scene.to_str().unwrap(),
+                "--modulation",
+                modulation,
+                "--size",
+                "48",
+                "--out",
+                out.to_str().unwrap(),
             ]);
             assert!(o.status.success(), "{}", stderr(&o));
         };
-        let (on, off) = (tmp.path().join(format!("{id}_on")), tmp.path().join(format!("{id}_off")));
+        let (on, off) = (
+            tmp.path().join(format!("{id}_on")),
+            tmp.path().join(format!("{id}_off")),
+        );
         make(&on, "depth");
         make(&off, "none");
         let r = pulse(&on, "pos", true);
         let m = &r["methods"][0]["metrics"];
         assert!(m["hr_mae_bpm"].as_f64().unwrap() < 1.0, "{id}: {m}");
-        assert!(m["waveform_pearson_r"].as_f64().unwrap().abs() > 0.8, "{id}: {m}");
+        assert!(
+            m["waveform_pearson_r"].as_f64().unwrap().abs() > 0.8,
+            "{id}: {m}"
+        );
         // The control has the same ground truth file; its pulse is noise.
         std::fs::copy(on.join("ppg.csv"), off.join("gt.csv")).unwrap();
         let out = bin()
-            .args(["pulse", "--video", off.to_str().unwrap(), "--method", "pos", "--gt", off.join("gt.csv").to_str().unwrap()])
+            .args([
+                "pulse",
+                "--video",
+                off.to_str().unwrap(),
+                "--method",
+                "pos",
+                "--gt",
+                off.join("gt.csv").to_str().unwrap(),
+            ])
             .output()
             .unwrap();
         let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -143,7 +238,10 @@ fn pos_recovers_the_pulse_and_the_negative_control_is_detected() {
             cm["snr_db_mean"].as_f64().unwrap() < m["snr_db_mean"].as_f64().unwrap() - 6.0,
             "{id}: control SNR {cm} vs {m}"
         );
-        assert!(cm["waveform_pearson_r"].as_f64().unwrap().abs() < 0.3, "{id}: {cm}");
+        assert!(
+            cm["waveform_pearson_r"].as_f64().unwrap().abs() < 0.3,
+            "{id}: {cm}"
+        );
     }
 }
 
@@ -154,7 +252,18 @@ fn recordings_resample_and_ratio_needs_a_positive_signal() {
     let truth = sim.join("sim_00001");
     let rec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/ppg/heartpy_data2_117hz.csv");
     let out = tmp.path().join("rec");
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", rec.to_str().unwrap(), "--seconds", "5", "--modulation", "ratio", "--out", out.to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        rec.to_str().unwrap(),
+        "--seconds",
+        "5",
+        "--modulation",
+        "ratio",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // A zero-crossing PPG: ratio is refused, depth works.
     let zc = tmp.path().join("zc.csv");
@@ -163,14 +272,43 @@ fn recordings_resample_and_ratio_needs_a_positive_signal() {
         text += &format!("{},{}\n", i as f64 / 100.0, (i as f64 * 0.08).sin());
     }
     std::fs::write(&zc, text).unwrap();
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", zc.to_str().unwrap(), "--seconds", "5", "--modulation", "ratio", "--out", tmp.path().join("r").to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        zc.to_str().unwrap(),
+        "--seconds",
+        "5",
+        "--modulation",
+        "ratio",
+        "--out",
+        tmp.path().join("r").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("strictly positive"), "{}", stderr(&o));
     assert!(!tmp.path().join("r").exists(), "nothing written on error");
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", zc.to_str().unwrap(), "--seconds", "5", "--out", tmp.path().join("d").to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        zc.to_str().unwrap(),
+        "--seconds",
+        "5",
+        "--out",
+        tmp.path().join("d").to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // Too short for the video.
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", zc.to_str().unwrap(), "--seconds", "9", "--out", tmp.path().join("s").to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        zc.to_str().unwrap(),
+        "--seconds",
+        "9",
+        "--out",
+        tmp.path().join("s").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("s long"), "{}", stderr(&o));
 }
@@ -191,15 +329,38 @@ fn bad_ppg_files_name_the_file_and_line() {
     for (i, (text, want)) in cases.iter().enumerate() {
         let f = tmp.path().join(format!("bad{i}.csv"));
         std::fs::write(&f, text).unwrap();
-        let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", f.to_str().unwrap(), "--seconds", "1", "--out", tmp.path().join(format!("o{i}")).to_str().unwrap()]);
+        let o = synth(&[
+            "--truth",
+            truth.to_str().unwrap(),
+            "--ppg",
+            f.to_str().unwrap(),
+            "--seconds",
+            "1",
+            "--out",
+            tmp.path().join(format!("o{i}")).to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "case {i}");
         let e = stderr(&o);
-        assert!(e.contains(want) && e.contains(&format!("bad{i}.csv")), "case {i}: {e}");
+        assert!(
+            e.contains(want) && e.contains(&format!("bad{i}.csv")),
+            "case {i}: {e}"
+        );
     }
     // A scene with an unknown effect key is named.
     let scene = tmp.path().join("s.toml");
     std::fs::write(&scene, "[video.noise]\nfull_well = 3\n").unwrap();
-    let o = synth(&["--truth", truth.to_str().unwrap(), "--ppg", "synthetic:hr=70", "--seconds", "1", "--scene", scene.to_str().unwrap(), "--out", tmp.path().join("x").to_str().unwrap()]);
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        "synthetic:hr=70",
+        "--seconds",
+        "1",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("full_well"), "{}", stderr(&o));
 }
@@ -223,16 +384,34 @@ fn manifest_shards_split_the_jobs_and_effects_stay_finite() {
     }
     std::fs::write(tmp.path().join("jobs.toml"), m).unwrap();
     let o = bin()
-        .args(["synthesize", "--manifest", tmp.path().join("jobs.toml").to_str().unwrap(), "--shard", "1/2"])
+        .args([
+            "synthesize",
+            "--manifest",
+            tmp.path().join("jobs.toml").to_str().unwrap(),
+            "--shard",
+            "1/2",
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(!tmp.path().join("v0").exists() && tmp.path().join("v1").exists() && !tmp.path().join("v2").exists());
-    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(tmp.path().join("v1/meta.json")).unwrap()).unwrap();
-    assert_eq!(meta["seed"], 1, "a manifest job's seed defaults to its index");
+    assert!(
+        !tmp.path().join("v0").exists()
+            && tmp.path().join("v1").exists()
+            && !tmp.path().join("v2").exists()
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("v1/meta.json")).unwrap()).unwrap();
+    assert_eq!(
+        meta["seed"], 1,
+        "a manifest job's seed defaults to its index"
+    );
     // Motion erodes the pulse mask inside the face.
-    let mask = image::open(tmp.path().join("v1/mask.png")).unwrap().to_luma8();
-    let src = image::open(tmp.path().join("sim/mask/sim_00001.png")).unwrap().to_luma8();
+    let mask = image::open(tmp.path().join("v1/mask.png"))
+        .unwrap()
+        .to_luma8();
+    let src = image::open(tmp.path().join("sim/mask/sim_00001.png"))
+        .unwrap()
+        .to_luma8();
     let count = |m: &image::GrayImage| m.pixels().filter(|p| p[0] > 127).count();
     assert!(count(&mask) > 0 && count(&mask) < count(&src));
     let r = pulse(&tmp.path().join("v1"), "all", true);
@@ -240,7 +419,13 @@ fn manifest_shards_split_the_jobs_and_effects_stay_finite() {
         assert!(m["clip_hr_bpm"].is_null() || m["clip_hr_bpm"].as_f64().unwrap().is_finite());
     }
     let o = bin()
-        .args(["synthesize", "--manifest", tmp.path().join("jobs.toml").to_str().unwrap(), "--shard", "2/2"])
+        .args([
+            "synthesize",
+            "--manifest",
+            tmp.path().join("jobs.toml").to_str().unwrap(),
+            "--shard",
+            "2/2",
+        ])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
