@@ -59,6 +59,16 @@ pub fn check_output_dir(out: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// Create `dir` (on the way to the output `out`), or say that `out` cannot be written there.
+pub fn create_output_dir(dir: &Path, out: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| {
+        Error::input(
+            out,
+            format!("an output path whose folder {} can be created ({e})", dir.display()),
+        )
+    })
+}
+
 /// An output folder built beside its final place and renamed into it when finished, so an
 /// interrupted or failed run leaves nothing at `out`. Dropped unfinished, it removes itself.
 pub struct StagedDir {
@@ -74,7 +84,7 @@ impl StagedDir {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        create_output_dir(parent, out)?;
         let name = out
             .file_name()
             .ok_or_else(|| Error::invalid("out", "a folder path"))?;
@@ -86,7 +96,7 @@ impl StagedDir {
         if staging.exists() {
             std::fs::remove_dir_all(&staging).map_err(|e| Error::io(&staging, e))?;
         }
-        std::fs::create_dir_all(&staging).map_err(|e| Error::io(&staging, e))?;
+        create_output_dir(&staging, out)?;
         Ok(Self {
             staging,
             out: out.to_path_buf(),

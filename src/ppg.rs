@@ -117,13 +117,16 @@ pub fn load_csv(path: &Path, rate_hz: Option<f64>) -> Result<Signal> {
         (_, false) => {
             let (t0, t1) = (times[0].1, times[times.len() - 1].1);
             let dt = (t1 - t0) / (times.len() - 1) as f64;
-            if dt <= 0.0 {
-                return Err(data_err(times[1].0, "increasing `time_s`".into()));
-            }
             if t0.abs() > dt {
                 return Err(data_err(
                     times[0].0,
                     format!("`time_s` starting at 0 (one sample period {dt:.4} s), got {t0}"),
+                ));
+            }
+            if let Some(w) = times.windows(2).find(|w| w[1].1 <= w[0].1) {
+                return Err(data_err(
+                    w[1].0,
+                    format!("increasing `time_s`, got {} after {}", w[1].1, w[0].1),
                 ));
             }
             for w in times.windows(2) {

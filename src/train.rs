@@ -524,15 +524,26 @@ pub fn load_model(cfg: &TrainConfig, path: &Path, device: &Device) -> Result<UNe
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let record = ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
         .map_err(|e| Error::input(path, format!("a burnpack model record ({e})")))?;
-    cfg.model
-        .init(&cfg.scene, device)
-        .try_load_record(record)
-        .map_err(|e| {
-            Error::input(
-                path,
-                format!("a checkpoint of this model configuration ({e})"),
-            )
-        })
+    let fresh = cfg.model.init(&cfg.scene, device);
+    let expected = fresh.num_params();
+    let model = fresh.try_load_record(record).map_err(|e| {
+        Error::input(
+            path,
+            format!("a checkpoint of this model configuration ({e})"),
+        )
+    })?;
+    // A record replaces tensors whole, shapes included: check it fits the configured model.
+    let got = model.num_params();
+    if got != expected {
+        return Err(Error::input(
+            path,
+            format!(
+                "a checkpoint of the configured model (filters {:?}, head_hidden {}: {expected} parameters), got one with {got} parameters",
+                cfg.model.filters, cfg.model.head_hidden
+            ),
+        ));
+    }
+    Ok(model)
 }
 
 /// Train (or resume) a run. Returns the final validation metrics.
@@ -576,8 +587,7 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
     let val_decoder = Decoder::new(&cfg.scene, &plain)?;
 
     for dir in ["checkpoint", "best"] {
-        std::fs::create_dir_all(paths.root.join(dir))
-            .map_err(|e| Error::io(paths.root.join(dir), e))?;
+        crate::io::create_output_dir(&paths.root.join(dir), &opts.out)?;
     }
     let mut model = cfg.model.init(&cfg.scene, &device);
     let mut optim = AdamConfig::new()
