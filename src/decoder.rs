@@ -270,8 +270,8 @@ impl Decoder {
         });
         s.push("image formation: raw = Σ E·R·S".into());
         if self.scene.kind == SceneKind::Photo {
-            s.push("shading: exp(shading) × diffuse".into());
-            s.push("specular: exp(specular) × lightcolour".into());
+            s.push("shading: exp(clamp(shading, -60, 15)) × diffuse".into());
+            s.push("specular: exp(clamp(specular, -60, 15)) × lightcolour".into());
         }
         s.push("white balance: raw / lightcolour".into());
         s.push("colour: XYZ = T·wb, linear sRGB = max(0, M·XYZ)".into());
@@ -421,8 +421,10 @@ impl Decoder {
                     ));
                 }
             };
-            let shading = shading.exp();
-            let specular = specular.exp();
+            // exp of a clamped logit: shading and specular stay in [e^-60, e^15], so an extreme
+            // logit (an untrained or diverging encoder) never makes an Inf image or a NaN loss.
+            let shading = shading.clamp(-60.0, 15.0).exp();
+            let specular = specular.clamp(-60.0, 15.0).exp();
             // (shading·raw + specular·lightcolour) / lightcolour.
             wb = wb * shading.reshape([n, p, 1]) + specular.clone().reshape([n, p, 1]);
             specular_out = Some(specular);
