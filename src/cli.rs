@@ -344,7 +344,16 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let cfg = match (&config, resume) {
                 (Some(path), _) => crate::train::TrainConfig::load(path)?,
-                (None, true) => crate::train::TrainConfig::load(&out.join("config.toml"))?,
+                (None, true) => {
+                    let path = out.join("config.toml");
+                    if !path.is_file() {
+                        return Err(Error::input(
+                            &out,
+                            "a run folder with config.toml to resume (none there: the run never started; run it with --config, or without --resume)",
+                        ));
+                    }
+                    crate::train::TrainConfig::load(&path)?
+                }
                 (None, false) => crate::train::TrainConfig::embedded_default()?,
             };
             let opts = crate::train::TrainOptions {

@@ -64,7 +64,10 @@ pub fn create_output_dir(dir: &Path, out: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| {
         Error::input(
             out,
-            format!("an output path whose folder {} can be created ({e})", dir.display()),
+            format!(
+                "an output path whose folder {} can be created ({e})",
+                dir.display()
+            ),
         )
     })
 }

@@ -551,7 +551,7 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
     let paths = RunPaths {
         root: opts.out.clone(),
     };
-    let cfg = if opts.resume {
+    let cfg = if opts.resume && paths.config().is_file() {
         let saved = TrainConfig::load(&paths.config())?;
         if saved != opts.config {
             // The run's own config wins on resume; a different one on the command line is an error.
@@ -565,14 +565,23 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
         }
         saved
     } else {
-        crate::io::check_output_dir(&opts.out, opts.force)?;
-        if opts.out.exists() && opts.force {
-            std::fs::remove_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+        if !opts.resume {
+            crate::io::check_output_dir(&opts.out, opts.force)?;
+            if opts.out.exists() && opts.force {
+                std::fs::remove_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+            }
         }
+        // (--resume of a run killed before it wrote its config starts it afresh.)
         opts.config.clone()
     };
     cfg.validate()?;
     let data = training_data(&cfg, opts.data.as_deref(), opts.progress)?;
+    if !paths.state().is_file() {
+        // The config is the run's first file (after its data loaded: bad data leaves nothing),
+        // so a run killed at any later point can be resumed.
+        crate::io::create_output_dir(&opts.out, &opts.out)?;
+        write_atomic(&paths.config(), cfg.to_toml()?.as_bytes())?;
+    }
     let (train_idx, val_idx) = data.split(cfg.data.val_fraction, cfg.seed);
     if train_idx.is_empty() {
         return Err(Error::invalid(
@@ -615,7 +624,6 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
                 .map_err(|e| Error::input(&optim_path, format!("an optimizer record ({e})")))?;
         optim = optim.load_record(record);
     } else {
-        write_atomic(&paths.config(), cfg.to_toml()?.as_bytes())?;
         write_json(
             &paths.root.join("run.json"),
             &serde_json::json!({ "versions": crate::io::versions(), "seed": cfg.seed, "backend": opts.backend,

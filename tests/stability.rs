@@ -159,12 +159,16 @@ fn one_step(x: Tensor<4>, mask: Tensor<4>) {
     let cfg = ModelConfig::default();
     let model = cfg.init(&scene, &d);
     let dec = Decoder::new(&scene, &d).unwrap();
-    let out = dec.forward(model.forward(x.clone()).decoder_input()).unwrap();
+    let out = dec
+        .forward(model.forward(x.clone()).decoder_input())
+        .unwrap();
     let l = loss(&OptimConfig::default(), &out, x.clone(), mask.clone());
     assert!(to_vec(l.total.clone())[0].is_finite());
     let grads = GradientsParams::from_grads(l.total.backward(), &model);
     let model = AdamConfig::new().init().step(1e-3, model, grads);
-    let out = dec.forward(model.forward(x.clone()).decoder_input()).unwrap();
+    let out = dec
+        .forward(model.forward(x.clone()).decoder_input())
+        .unwrap();
     assert!(finite(&to_vec(out.fmel.clone())) && finite(&to_vec(out.fblood.clone())));
     let l = loss(&OptimConfig::default(), &out, x, mask);
     assert!(to_vec(l.total)[0].is_finite());
@@ -179,5 +183,8 @@ fn one_training_step_on_black_white_and_one_pixel_batches_stays_finite() {
     let mut m = vec![0f32; 4 * 32 * 32];
     m[17 * 32 + 9] = 1.0;
     let mask = t4(&m, [4, 1, 32, 32], &d);
-    one_step(Tensor::<4>::ones([4, 3, 32, 32], &d).mul_scalar(0.3) * mask.clone(), mask);
+    one_step(
+        Tensor::<4>::ones([4, 3, 32, 32], &d).mul_scalar(0.3) * mask.clone(),
+        mask,
+    );
 }
