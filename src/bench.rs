@@ -196,6 +196,61 @@ pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
     Ok(rows)
 }
 
+/// Median step time of the encoder alone (loss = mean(maps²) + mean(light²) + mean(camera²),
+/// Adam, batch 16, 64² inputs): the step `scripts/torch_reference.py` times in PyTorch.
+pub fn encoder_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
+    use burn::module::Module;
+    use burn::optim::{AdamConfig, GradientsParams};
+
+    use crate::model::ModelConfig;
+
+    let (size, batch) = (64, 16);
+    let steps = if quick { 3 } else { 6 };
+    let scene = Scene::default();
+    let mut rows = Vec::new();
+    for (name, cfg) in [
+        ("default", ModelConfig::default()),
+        ("paper", ModelConfig::paper()),
+    ] {
+        let device = backend.autodiff_device()?;
+        device.seed(1);
+        let mut model = cfg.init(&scene, &device);
+        let parameters = model.num_params();
+        let mut optim = AdamConfig::new().init();
+        let x = Tensor::<4>::random(
+            [batch, 3, size, size],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            &device,
+        );
+        let mut times = Vec::new();
+        let mut losses = Vec::new();
+        for _ in 0..=steps {
+            let t = Instant::now();
+            let enc = model.forward(x.clone());
+            let mut l = enc.maps.powi_scalar(2).mean();
+            for h in [enc.light_logits, enc.camera_logits].into_iter().flatten() {
+                l = l + h.powi_scalar(2).mean();
+            }
+            losses.push(to_vec(l.clone())[0] as f64);
+            let grads = GradientsParams::from_grads(l.backward(), &model);
+            model = optim.step(1e-3, model, grads);
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        times.remove(0);
+        rows.push(StepRow {
+            model: name.into(),
+            filters: cfg.filters.clone(),
+            parameters,
+            image_size: size,
+            batch,
+            step_ms: median(times),
+            first_loss: losses[0],
+            last_loss: *losses.last().expect("steps"),
+        });
+    }
+    Ok(rows)
+}
+
 pub fn steps_table_markdown(rows: &[StepRow]) -> String {
     let mut s = String::from(
         "| model | filters | parameters | batch × size | ms / step | loss first → last |\n|---|---|---|---|---|---|\n",

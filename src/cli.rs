@@ -186,14 +186,19 @@ pub enum Command {
         /// size), `direct-fit` (per-pixel optimisation of one image's maps, no encoder), `video`
         /// (RGB table vs full spectral decode: error and frames/s) or `pulse` (synthesize → rPPG
         /// per Fitzpatrick group and recording, with a negative control).
-        #[arg(long, default_value = "lut")]
-        only: String,
+        #[arg(long)]
+        only: Option<String>,
         /// Fewer repetitions.
         #[arg(long)]
         quick: bool,
         /// `pulse`: also round-trip each albedo through this trained run's `decompose`.
         #[arg(long)]
         checkpoint: Option<PathBuf>,
+        /// Without --only: where bench.csv, bench.json, bench.png and training.png go.
+        #[arg(long, default_value = "runs/bench")]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -551,7 +556,18 @@ pub fn run(cli: Cli) -> Result<()> {
             only,
             quick,
             checkpoint,
-        } => match only.as_str() {
+            out,
+            force,
+        } => match only.as_deref().unwrap_or("all") {
+            "all" => {
+                let s = crate::bench_all::run(quick, &out, force)?;
+                print!("{}", crate::bench_all::markdown(&s));
+                eprintln!(
+                    "wrote bench.csv, bench.json, bench.png, training.png to {}",
+                    out.display()
+                );
+                Ok(())
+            }
             "video" => {
                 let (by_size, by_table) = crate::bench_video::video_speed(quick)?;
                 print!(
@@ -569,6 +585,11 @@ pub fn run(cli: Cli) -> Result<()> {
             "lut" => {
                 let rows = crate::bench::lut_vs_analytic(cli.backend, quick)?;
                 print!("{}", crate::bench::lut_table_markdown(&rows));
+                Ok(())
+            }
+            "encoder-step" => {
+                let rows = crate::bench::encoder_steps(cli.backend, quick)?;
+                print!("{}", crate::bench::steps_table_markdown(&rows));
                 Ok(())
             }
             "train" => {
@@ -589,7 +610,9 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             other => Err(Error::invalid(
                 "only",
-                format!("`lut`, `train`, `direct-fit`, `video` or `pulse`, got `{other}`"),
+                format!(
+                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video` or `pulse`, got `{other}`"
+                ),
             )),
         },
     }

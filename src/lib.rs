@@ -7,6 +7,7 @@ pub mod spectra;
 pub use error::{Error, Result};
 pub mod backend;
 pub mod bench;
+pub mod bench_all;
 pub mod bench_video;
 pub mod cli;
 pub mod data;
