@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
 use crate::data::{Dataset, Transfer};
-use crate::decoder::{Decoder, DecoderOutput, to_vec};
+use crate::decoder::{Decoder, DecoderInput, DecoderOutput, to_vec};
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, write_json};
 use crate::model::{ModelConfig, UNet};
@@ -85,6 +85,12 @@ pub struct OptimConfig {
     pub w_appearance: f64,
     pub w_camera_prior: f64,
     pub w_specular: f64,
+    /// Weight of the Gauss–Newton map term (0: off, the paper's loss): Σ‖Δu‖² with Δu the
+    /// per-pixel Gauss–Newton step (JᵀJ + λI)⁻¹Jᵀr of the maps' table coordinates, J the
+    /// decoder's Jacobian at the prediction (finite differences, not differentiated) and r
+    /// the colour residual. Its gradient w.r.t. the maps is 2Δu: blood, whose colour direction
+    /// is close to melanin's, is pulled at the rate melanin is.
+    pub w_gauss_newton: f64,
     /// Adam's ε (burn's default 1e-5; PyTorch's is 1e-8). 1e-8 gave the same fblood r over
     /// 10 epochs of the default run (0.03 vs 0.04), so burn's default stays.
     pub adam_epsilon: f64,
@@ -102,6 +108,7 @@ impl Default for OptimConfig {
             w_appearance: 1e-3,
             w_camera_prior: 1e-4,
             w_specular: 1e-5,
+            w_gauss_newton: 0.0,
             adam_epsilon: 1e-5,
         }
     }
@@ -184,6 +191,7 @@ impl TrainConfig {
             ("train.w_appearance", t.w_appearance),
             ("train.w_camera_prior", t.w_camera_prior),
             ("train.w_specular", t.w_specular),
+            ("train.w_gauss_newton", t.w_gauss_newton),
         ] {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(Error::invalid(
@@ -252,6 +260,51 @@ pub fn loss(
                 .mul_scalar(cfg.w_specular);
     }
     Loss { total, appearance }
+}
+
+/// Σ_pixels ‖Δu‖² / N, Δu = (JᵀJ + λI)⁻¹Jᵀr per pixel (see `OptimConfig::w_gauss_newton`).
+pub fn gauss_newton_term(
+    decoder: &Decoder,
+    enc: &crate::model::EncoderOutput,
+    decoded: &DecoderOutput,
+    target: Tensor<4>,
+    mask: Tensor<4>,
+) -> Result<Tensor<1>> {
+    let input = enc.decoder_input();
+    let n = target.dims()[0];
+    let h = 1e-3;
+    let (um, ub) = (input.u_mel.clone().detach(), input.u_blood.clone().detach());
+    let shifted = |dm: f64, db: f64| -> Result<Tensor<4>> {
+        Ok(decoder
+            .forward(DecoderInput {
+                u_mel: um.clone().add_scalar(dm),
+                u_blood: ub.clone().add_scalar(db),
+                light_logits: input.light_logits.clone().map(|t| t.detach()),
+                camera_logits: input.camera_logits.clone().map(|t| t.detach()),
+                shading: input.shading.clone().map(|t| t.detach()),
+                specular: input.specular.clone().map(|t| t.detach()),
+            })?
+            .linear_srgb
+            .detach())
+    };
+    let base = decoded.linear_srgb.clone().detach();
+    // One-sided differences, stepping inwards at the table's upper edge.
+    let jm = (shifted(-h, 0.0)? - base.clone()).div_scalar(-h);
+    let jb = (shifted(0.0, -h)? - base).div_scalar(-h);
+    let r = (decoded.linear_srgb.clone() - target) * mask.clone();
+    let a = jm.clone().powi_scalar(2).sum_dim(1);
+    let b = (jm.clone() * jb.clone()).sum_dim(1);
+    let d = jb.clone().powi_scalar(2).sum_dim(1);
+    let lambda = (a.clone() + d.clone()).mul_scalar(1e-3).add_scalar(1e-12);
+    let (a, d) = (a + lambda.clone(), d + lambda);
+    let gm = (jm * r.clone()).sum_dim(1);
+    let gb = (jb * r).sum_dim(1);
+    let det = a.clone() * d.clone() - b.clone().powi_scalar(2);
+    let dm = (d * gm.clone() - b.clone() * gb.clone()) / det.clone();
+    let db = (a * gb - b * gm) / det;
+    Ok(((dm.powi_scalar(2) + db.powi_scalar(2)) * mask)
+        .sum()
+        .div_scalar(n as f64))
 }
 
 /// Streaming Pearson correlation and mean absolute error.
@@ -654,7 +707,11 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
             let (x, mask) = data.batch(batch, &device);
             let enc = model.forward(x.clone());
             let dec = decoder.forward(enc.decoder_input())?;
-            let l = loss(&cfg.train, &dec, x, mask);
+            let mut l = loss(&cfg.train, &dec, x.clone(), mask.clone());
+            if cfg.train.w_gauss_newton > 0.0 {
+                let gn = gauss_newton_term(&decoder, &enc, &dec, x, mask)?;
+                l.total = l.total + gn.mul_scalar(cfg.train.w_gauss_newton);
+            }
             let value = to_vec(l.total.clone())[0] as f64;
             if !value.is_finite() {
                 return Err(Error::Diverged(format!(

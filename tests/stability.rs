@@ -159,12 +159,16 @@ fn one_step(x: Tensor<4>, mask: Tensor<4>) {
     let cfg = ModelConfig::default();
     let model = cfg.init(&scene, &d);
     let dec = Decoder::new(&scene, &d).unwrap();
-    let out = dec
-        .forward(model.forward(x.clone()).decoder_input())
-        .unwrap();
+    let enc = model.forward(x.clone());
+    let out = dec.forward(enc.decoder_input()).unwrap();
     let l = loss(&OptimConfig::default(), &out, x.clone(), mask.clone());
     assert!(to_vec(l.total.clone())[0].is_finite());
-    let grads = GradientsParams::from_grads(l.total.backward(), &model);
+    // The Gauss–Newton map term stays finite on the same batch (black, white, one pixel).
+    let gn =
+        biofacenet::train::gauss_newton_term(&dec, &enc, &out, x.clone(), mask.clone()).unwrap();
+    assert!(to_vec(gn.clone())[0].is_finite());
+    let total = l.total + gn.mul_scalar(1e-3);
+    let grads = GradientsParams::from_grads(total.backward(), &model);
     let model = AdamConfig::new().init().step(1e-3, model, grads);
     let out = dec
         .forward(model.forward(x.clone()).decoder_input())
