@@ -34,7 +34,7 @@ pub struct LutRow {
     pub rms_error: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
@@ -136,22 +136,25 @@ pub struct StepRow {
     pub last_loss: f64,
 }
 
-/// Median step time of the default and the paper-size encoder on a fixed simulated batch.
-pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
+const STEP_SIZE: usize = 64;
+const STEP_BATCH: usize = 16;
+
+/// Time `steps` Adam steps (after one warm-up) of each model size: `prepare` builds the fixed
+/// batch (and anything else the loss needs) on the model's device once, after the model;
+/// `loss` is the step's loss on it.
+fn timed_steps<S>(
+    backend: Backend,
+    quick: bool,
+    mut prepare: impl FnMut(&burn::tensor::Device) -> Result<S>,
+    loss: impl Fn(&crate::model::UNet, &S) -> Result<Tensor<1>>,
+) -> Result<Vec<StepRow>> {
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
 
     use crate::model::ModelConfig;
-    use crate::train::{OptimConfig, loss};
 
-    let (size, batch) = (64, 16);
     let steps = if quick { 3 } else { 6 };
     let scene = Scene::default();
-    let sim = crate::simulate::Simulator::new(size, &scene)?;
-    let samples = (0..batch)
-        .map(|i| sim.sample(7, i))
-        .collect::<Result<Vec<_>>>()?;
-    let data = crate::data::Dataset::from_samples(samples, size, Default::default());
     let mut rows = Vec::new();
     for (name, cfg) in [
         ("default", ModelConfig::default()),
@@ -161,24 +164,16 @@ pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
         device.seed(1);
         let mut model = cfg.init(&scene, &device);
         let parameters = model.num_params();
-        let decoder = Decoder::new(&scene, &device)?;
+        let batch = prepare(&device)?;
         let mut optim = AdamConfig::new().init();
-        let ocfg = OptimConfig::default();
-        let (x, mask) = data.batch(&(0..batch).collect::<Vec<_>>(), &device);
         let mut times = Vec::new();
         let mut losses = Vec::new();
         for _ in 0..=steps {
             let t = Instant::now();
-            let enc = model.forward(x.clone());
-            let l = loss(
-                &ocfg,
-                &decoder.forward(enc.decoder_input())?,
-                x.clone(),
-                mask.clone(),
-            );
-            losses.push(to_vec(l.total.clone())[0] as f64);
-            let grads = GradientsParams::from_grads(l.total.backward(), &model);
-            model = optim.step(ocfg.lr, model, grads);
+            let l = loss(&model, &batch)?;
+            losses.push(to_vec(l.clone())[0] as f64);
+            let grads = GradientsParams::from_grads(l.backward(), &model);
+            model = optim.step(1e-3, model, grads);
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
         times.remove(0); // warm-up
@@ -186,8 +181,8 @@ pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
             model: name.into(),
             filters: cfg.filters.clone(),
             parameters,
-            image_size: size,
-            batch,
+            image_size: STEP_SIZE,
+            batch: STEP_BATCH,
             step_ms: median(times),
             first_loss: losses[0],
             last_loss: *losses.last().expect("steps"),
@@ -196,59 +191,55 @@ pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
     Ok(rows)
 }
 
+/// Median step time of the default and the paper-size encoder on a fixed simulated batch,
+/// through the decoder with the paper's loss.
+pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
+    use crate::train::{OptimConfig, loss};
+
+    let scene = Scene::default();
+    let sim = crate::simulate::Simulator::new(STEP_SIZE, &scene)?;
+    let samples = (0..STEP_BATCH)
+        .map(|i| sim.sample(7, i))
+        .collect::<Result<Vec<_>>>()?;
+    let data = crate::data::Dataset::from_samples(samples, STEP_SIZE, Default::default());
+    let ocfg = OptimConfig::default();
+    let idx: Vec<usize> = (0..STEP_BATCH).collect();
+    timed_steps(
+        backend,
+        quick,
+        |device| {
+            let (x, mask) = data.batch(&idx, device);
+            Ok((Decoder::new(&scene, device)?, x, mask))
+        },
+        |model, (dec, x, mask)| {
+            let d = dec.forward(model.forward(x.clone()).decoder_input())?;
+            Ok(loss(&ocfg, &d, x.clone(), mask.clone()).total)
+        },
+    )
+}
+
 /// Median step time of the encoder alone (loss = mean(maps²) + mean(light²) + mean(camera²),
 /// Adam, batch 16, 64² inputs): the step `scripts/torch_reference.py` times in PyTorch.
 pub fn encoder_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
-    use burn::module::Module;
-    use burn::optim::{AdamConfig, GradientsParams};
-
-    use crate::model::ModelConfig;
-
-    let (size, batch) = (64, 16);
-    let steps = if quick { 3 } else { 6 };
-    let scene = Scene::default();
-    let mut rows = Vec::new();
-    for (name, cfg) in [
-        ("default", ModelConfig::default()),
-        ("paper", ModelConfig::paper()),
-    ] {
-        let device = backend.autodiff_device()?;
-        device.seed(1);
-        let mut model = cfg.init(&scene, &device);
-        let parameters = model.num_params();
-        let mut optim = AdamConfig::new().init();
-        let x = Tensor::<4>::random(
-            [batch, 3, size, size],
-            burn::tensor::Distribution::Uniform(0.0, 1.0),
-            &device,
-        );
-        let mut times = Vec::new();
-        let mut losses = Vec::new();
-        for _ in 0..=steps {
-            let t = Instant::now();
+    timed_steps(
+        backend,
+        quick,
+        |device| {
+            Ok(Tensor::<4>::random(
+                [STEP_BATCH, 3, STEP_SIZE, STEP_SIZE],
+                burn::tensor::Distribution::Uniform(0.0, 1.0),
+                device,
+            ))
+        },
+        |model, x| {
             let enc = model.forward(x.clone());
             let mut l = enc.maps.powi_scalar(2).mean();
             for h in [enc.light_logits, enc.camera_logits].into_iter().flatten() {
                 l = l + h.powi_scalar(2).mean();
             }
-            losses.push(to_vec(l.clone())[0] as f64);
-            let grads = GradientsParams::from_grads(l.backward(), &model);
-            model = optim.step(1e-3, model, grads);
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-        times.remove(0);
-        rows.push(StepRow {
-            model: name.into(),
-            filters: cfg.filters.clone(),
-            parameters,
-            image_size: size,
-            batch,
-            step_ms: median(times),
-            first_loss: losses[0],
-            last_loss: *losses.last().expect("steps"),
-        });
-    }
-    Ok(rows)
+            Ok(l)
+        },
+    )
 }
 
 pub fn steps_table_markdown(rows: &[StepRow]) -> String {

@@ -12,7 +12,7 @@ use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
 use serde::Serialize;
 
 use crate::backend::Backend;
-use crate::bench::halton;
+use crate::bench::{halton, median};
 use crate::decoder::{Decoder, DecoderInput, to_vec};
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant};
@@ -56,11 +56,6 @@ pub struct Summary {
     pub synthesis: Vec<crate::bench_video::SpeedRow>,
     pub defaults: serde_json::Value,
     pub versions: serde_json::Value,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn lab(c: [f64; 3]) -> Lab<D65, f64> {
@@ -166,35 +161,32 @@ fn tensor_variant(
         TensorData::new(r.u.iter().map(|x| f(x) as f32).collect::<Vec<_>>(), [p])
     };
     let (um, ub) = (col(|x| x.0), col(|x| x.1));
-    let run = || -> Result<(Vec<f32>, Vec<f32>)> {
-        let (a, b) = (
+    let inputs = || {
+        (
             Tensor::<1>::from_data(um.clone(), &device),
             Tensor::<1>::from_data(ub.clone(), &device),
-        );
-        let out = dec.forward(DecoderInput {
-            u_mel: a.clone().reshape([1, 1, p]),
-            u_blood: b.clone().reshape([1, 1, p]),
+        )
+    };
+    // The image of the points (the timed work): light and camera are fixed by the scene.
+    let decode = |a: Tensor<1>, b: Tensor<1>| {
+        dec.forward(DecoderInput {
+            u_mel: a.reshape([1, 1, p]),
+            u_blood: b.reshape([1, 1, p]),
             light_logits: None,
             camera_logits: None,
             shading: None,
             specular: None,
-        })?;
-        Ok((to_vec(dec.reflectance(a, b)), to_vec(out.linear_srgb)))
+        })
+        .map(|out| out.linear_srgb)
     };
-    let (refl, img) = run()?;
+    let (a, b) = inputs();
+    let refl = to_vec(dec.reflectance(a.clone(), b.clone()));
+    let img = to_vec(decode(a, b)?);
     let mut times = Vec::new();
     for _ in 0..reps {
-        let device = device.clone();
         let t = Instant::now();
-        let out = dec.forward(DecoderInput {
-            u_mel: Tensor::<1>::from_data(um.clone(), &device).reshape([1, 1, p]),
-            u_blood: Tensor::<1>::from_data(ub.clone(), &device).reshape([1, 1, p]),
-            light_logits: None,
-            camera_logits: None,
-            shading: None,
-            specular: None,
-        })?;
-        let _ = to_vec(out.linear_srgb.sum());
+        let (a, b) = inputs();
+        let _ = to_vec(decode(a, b)?.sum());
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let bands = dec.grid.len();

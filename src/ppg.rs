@@ -296,11 +296,7 @@ impl Synthetic {
         while *onsets.last().unwrap_or(&0.0) < duration {
             let t = onsets[onsets.len() - 1];
             let rsa = 0.5 * self.resp_depth * (std::f64::consts::TAU * resp_hz * t).sin();
-            let z: f64 = {
-                let u1: f64 = rng.random::<f64>().max(1e-300);
-                let u2: f64 = rng.random();
-                (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-            };
+            let z = crate::simulate::normal(&mut rng);
             let rr = (rr_mean * (1.0 + self.hrv * z - rsa)).max(0.25 * rr_mean);
             onsets.push(t + rr);
         }

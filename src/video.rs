@@ -22,7 +22,7 @@ use crate::physics::light::{LightBasis, N_ILLUMINANTS};
 use crate::physics::skin::SkinModel;
 use crate::ppg::PpgSource;
 use crate::scene::{FixedCamera, Scene, VideoEffects};
-use crate::simulate::Truth;
+use crate::simulate::{Truth, normal};
 use crate::spectra::{CameraDatabase, Grid};
 
 /// Skin maps with the light and camera they are seen under.
@@ -642,13 +642,6 @@ impl<'a> Plan<'a> {
     }
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    use rand::Rng;
-    let u1: f64 = rng.random::<f64>().max(1e-300);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
 /// The range of fmel and fblood · scale over the masked pixels (and their neighbours, for
 /// motion's bilinear sampling).
 pub fn map_ranges(source: &Source, scale: &[f64]) -> ((f64, f64), (f64, f64)) {
@@ -980,7 +973,8 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
             .map(|i| frames[0].2[i * 3..i * 3 + 3].iter().any(|v| *v > 0.0))
             .collect(),
     };
-    let count = mask.iter().filter(|m| **m).count();
+    let skin: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
+    let count = skin.len();
     if count == 0 {
         return Err(Error::input(
             mask_path.as_deref().unwrap_or(video),
@@ -991,7 +985,7 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
         .iter()
         .map(|(_, _, f)| {
             let mut acc = [0.0; 3];
-            for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
+            for &i in &skin {
                 for c in 0..3 {
                     acc[c] += f[i * 3 + c] as f64;
                 }
