@@ -77,6 +77,16 @@ pub enum Command {
         /// Use the last checkpoint instead of the best one.
         #[arg(long)]
         last: bool,
+        /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
+        #[arg(long)]
+        refine: Option<usize>,
+        /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
+        #[arg(long)]
+        refine_scene: Option<usize>,
+        /// Decode under this scene TOML instead of the run's (e.g. a fixed, calibrated light
+        /// and camera; the encoder's predictions for what it fixes are dropped).
+        #[arg(long)]
+        scene: Option<PathBuf>,
     },
     /// Decompose albedo image(s) into melanin / blood maps, light and camera.
     Decompose {
@@ -90,6 +100,12 @@ pub enum Command {
         out: PathBuf,
         #[arg(long)]
         force: bool,
+        /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
+        #[arg(long)]
+        refine: Option<usize>,
+        /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
+        #[arg(long)]
+        refine_scene: Option<usize>,
     },
     /// Export a run's best model to safetensors (PyTorch names and layout).
     Export {
@@ -380,8 +396,20 @@ pub fn run(cli: Cli) -> Result<()> {
             checkpoint,
             data,
             last,
+            refine,
+            refine_scene,
+            scene,
         } => {
-            let m = crate::evaluate::evaluate_run(&checkpoint, &data, last, cli.backend)?;
+            let opts = crate::evaluate::EvalOptions {
+                last,
+                refine,
+                refine_scene,
+                scene: scene
+                    .as_deref()
+                    .map(crate::scene::Scene::load)
+                    .transpose()?,
+            };
+            let m = crate::evaluate::evaluate_run(&checkpoint, &data, &opts, cli.backend)?;
             print_json(&serde_json::to_value(m).map_err(|e| Error::Internal(e.to_string()))?)
         }
         Command::Decompose {
@@ -389,12 +417,18 @@ pub fn run(cli: Cli) -> Result<()> {
             input,
             out,
             force,
+            refine,
+            refine_scene,
         } => {
             let n = crate::decompose::decompose(
                 &checkpoint,
                 &input,
                 &out,
                 force,
+                crate::decompose::RefineOverride {
+                    maps: refine,
+                    scene: refine_scene,
+                },
                 cli.backend,
                 is_tty(),
             )?;

@@ -53,6 +53,14 @@ pub struct Item {
     pub truth: Option<ItemTruth>,
 }
 
+/// The true per-image parameters of a batch (see `Dataset::truth_params`).
+pub struct ParamTruth {
+    pub light_weights: Tensor<2>,
+    pub cct_k: Tensor<2>,
+    pub camera_b: Tensor<2>,
+    pub has_b: Tensor<2>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Dataset {
     pub size: usize,
@@ -291,6 +299,54 @@ impl Dataset {
         let val = idx[..n_val].to_vec();
         let train = idx[n_val..].to_vec();
         (train, val)
+    }
+
+    /// The true maps of `indices` as table coordinates u = (f / f_max)^(1/3), each [B, H, W]
+    /// (fmel, fblood); `None` unless every item has ground truth.
+    pub fn truth_batch(
+        &self,
+        indices: &[usize],
+        device: &Device,
+    ) -> Option<(Tensor<3>, Tensor<3>)> {
+        use crate::physics::skin::{FBLOOD_MAX, FMEL_MAX};
+        let (s, b) = (self.size, indices.len());
+        let (mut um, mut ub) = (Vec::with_capacity(b * s * s), Vec::with_capacity(b * s * s));
+        for &i in indices {
+            let t = self.items[i].truth.as_ref()?;
+            um.extend(t.fmel.iter().map(|&f| (f as f64 / FMEL_MAX).cbrt() as f32));
+            ub.extend(
+                t.fblood
+                    .iter()
+                    .map(|&f| (f as f64 / FBLOOD_MAX).cbrt() as f32),
+            );
+        }
+        Some((
+            Tensor::from_data(TensorData::new(um, [b, s, s]), device),
+            Tensor::from_data(TensorData::new(ub, [b, s, s]), device),
+        ))
+    }
+
+    /// The true light and camera of `indices`: mixture weights [B, 14], CCT in K [B, 1], PCA
+    /// camera weights b [B, 2] and 1 where the camera is the PCA model (0: a database camera,
+    /// b unknown) [B, 1]; `None` unless every item has ground truth.
+    pub fn truth_params(&self, indices: &[usize], device: &Device) -> Option<ParamTruth> {
+        let b = indices.len();
+        let (mut w, mut cct, mut cam, mut has) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for &i in indices {
+            let t = &self.items[i].truth.as_ref()?.meta;
+            w.extend(t.light_weights.iter().map(|&v| v as f32));
+            cct.push(t.cct_k as f32);
+            let bt = t.camera_b.unwrap_or([0.0, 0.0]);
+            cam.extend([bt[0] as f32, bt[1] as f32]);
+            has.push(if t.camera_b.is_some() { 1.0 } else { 0.0 });
+        }
+        let n_w = w.len() / b.max(1);
+        Some(ParamTruth {
+            light_weights: Tensor::from_data(TensorData::new(w, [b, n_w]), device),
+            cct_k: Tensor::from_data(TensorData::new(cct, [b, 1]), device),
+            camera_b: Tensor::from_data(TensorData::new(cam, [b, 2]), device),
+            has_b: Tensor::from_data(TensorData::new(has, [b, 1]), device),
+        })
     }
 
     /// Images [B, 3, H, W] (masked pixels zeroed) and masks [B, 1, H, W] of `indices`.

@@ -112,6 +112,7 @@ enum CameraStage {
 }
 
 /// The encoder's outputs the decoder consumes. Maps are [N, H, W].
+#[derive(Clone)]
 pub struct DecoderInput {
     /// Table coordinates u ∈ [0.01, 1] (fmel = 0.43·u³, fblood = 0.07·u³).
     pub u_mel: Tensor<3>,
@@ -235,6 +236,18 @@ impl Decoder {
             camera,
             srgb,
         })
+    }
+
+    /// `input` without the light or camera logits this decoder's scene fixes (an encoder
+    /// trained to predict them, decoding under a calibrated scene).
+    pub fn accept(&self, mut input: DecoderInput) -> DecoderInput {
+        if matches!(self.light, LightStage::Fixed(_)) {
+            input.light_logits = None;
+        }
+        if self.scene.camera.mode == crate::scene::Mode::Fixed {
+            input.camera_logits = None;
+        }
+        input
     }
 
     pub fn device(&self) -> &Device {

@@ -52,6 +52,15 @@ pub struct Decomposer {
     model: crate::model::UNet,
     decoder: Decoder,
     device: burn::tensor::Device,
+    /// Refinement steps (the run's `model.refine_steps` / `refine_scene_steps` unless changed).
+    pub refine: crate::refine::Steps,
+}
+
+/// Command-line overrides of a run's refinement steps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RefineOverride {
+    pub maps: Option<usize>,
+    pub scene: Option<usize>,
 }
 
 impl Decomposer {
@@ -65,6 +74,10 @@ impl Decomposer {
         let decoder = Decoder::new(&cfg.scene, &device)?;
         Ok(Self {
             run: run.to_path_buf(),
+            refine: crate::refine::Steps {
+                scene: cfg.model.refine_scene_steps,
+                maps: cfg.model.refine_steps,
+            },
             cfg,
             model,
             decoder,
@@ -93,12 +106,12 @@ impl Decomposer {
             size,
             items: vec![item],
         };
-        let (x, _) = data.batch(&[0], &self.device);
-        let enc = self.model.forward(x);
+        let (x, mask_t) = data.batch(&[0], &self.device);
+        let enc = self.model.forward(x.clone());
         let input = enc.decoder_input();
+        let (input, dec) = crate::refine::refine_all(decoder, input, x, mask_t, self.refine)?;
         let light_logits = input.light_logits.clone();
         let camera_logits = input.camera_logits.clone();
-        let dec = decoder.forward(input)?;
         let masked = |v: Vec<f32>| {
             v.iter()
                 .zip(&mask)
@@ -140,6 +153,7 @@ impl Decomposer {
                       "fblood": "physical blood volume fraction, float32 [H, W], 0 outside the mask",
                       "size": size },
             "run": self.run.display().to_string(),
+            "refine_steps": { "scene": self.refine.scene, "maps": self.refine.maps },
             "seed": cfg.seed,
             "versions": crate::io::versions(),
         });
@@ -169,10 +183,17 @@ pub fn decompose(
     input: &Path,
     out: &Path,
     force: bool,
+    refine: RefineOverride,
     backend: Backend,
     progress: bool,
 ) -> Result<usize> {
-    let dec = Decomposer::open(run, backend)?;
+    let mut dec = Decomposer::open(run, backend)?;
+    if let Some(steps) = refine.maps {
+        dec.refine.maps = steps;
+    }
+    if let Some(steps) = refine.scene {
+        dec.refine.scene = steps;
+    }
     let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
         (dataset_images(input)?, Some(input.join("mask")))
     } else if input.is_file() {

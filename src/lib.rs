@@ -21,6 +21,7 @@ pub mod model;
 pub mod ppg;
 pub mod progress;
 pub mod pulse;
+pub mod refine;
 pub mod scene;
 pub mod simulate;
 pub mod train;

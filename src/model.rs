@@ -31,6 +31,14 @@ pub struct ModelConfig {
     /// What the encoder sees: `linear` (linear RGB, as the paper) or `log` (log of linear RGB,
     /// floored at 1e-4: absorbances add, as in Beer–Lambert; no measured gain in 10 epochs).
     pub input: EncoderInput,
+    /// Per-pixel Levenberg–Marquardt steps that refine the encoder's maps against the input
+    /// under the predicted light and camera (`src/refine.rs`), at `evaluate` and `decompose`
+    /// (0: the encoder's maps as they are, as the paper). The per-epoch validation in
+    /// `metrics.csv` scores the encoder alone.
+    pub refine_steps: usize,
+    /// Joint refinement steps of the maps *and* each image's light and camera logits, run
+    /// before `refine_steps` (`refine::refine_scene`; 0: the light and camera as predicted).
+    pub refine_scene_steps: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -47,6 +55,8 @@ impl Default for ModelConfig {
             filters: vec![16, 32, 64],
             head_hidden: 64,
             input: EncoderInput::Linear,
+            refine_steps: 0,
+            refine_scene_steps: 0,
         }
     }
 }
@@ -57,6 +67,8 @@ impl ModelConfig {
             filters: vec![32, 64, 128, 256, 512],
             head_hidden: 256,
             input: EncoderInput::Linear,
+            refine_steps: 0,
+            refine_scene_steps: 0,
         }
     }
 

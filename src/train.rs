@@ -94,6 +94,13 @@ pub struct OptimConfig {
     /// Adam's ε (burn's default 1e-5; PyTorch's is 1e-8). 1e-8 gave the same fblood r over
     /// 10 epochs of the default run (0.03 vs 0.04), so burn's default stays.
     pub adam_epsilon: f64,
+    /// Weight of the simulated-truth map term (0: off, the paper's self-supervised loss):
+    /// the mean over masked pixels of (u_mel − u_mel,true)² + (u_blood − u_blood,true)², u the
+    /// maps' table coordinates. Used only on data that carry ground truth (`simulate`'s);
+    /// on other data the loss is the paper's.
+    pub w_truth: f64,
+    /// The light and camera heads' share of the truth term (`param_truth_term`, × w_truth).
+    pub w_truth_params: f64,
 }
 
 impl Default for OptimConfig {
@@ -110,6 +117,8 @@ impl Default for OptimConfig {
             w_specular: 1e-5,
             w_gauss_newton: 0.0,
             adam_epsilon: 1e-5,
+            w_truth: 0.0,
+            w_truth_params: 0.0,
         }
     }
 }
@@ -262,6 +271,57 @@ pub fn loss(
     Loss { total, appearance }
 }
 
+/// Mean over masked pixels of the squared table-coordinate error of both maps.
+pub fn truth_term(
+    input: &DecoderInput,
+    truth: (Tensor<3>, Tensor<3>),
+    mask: Tensor<4>,
+) -> Tensor<1> {
+    let [n, _, h, w] = mask.dims();
+    let mask = mask.reshape([n, h, w]);
+    let err = (input.u_mel.clone() - truth.0).powi_scalar(2)
+        + (input.u_blood.clone() - truth.1).powi_scalar(2);
+    (err * mask.clone()).sum() / mask.sum().clamp_min(1.0)
+}
+
+/// The light and camera heads against the simulated truth, averaged over the batch:
+/// KL(w_true ‖ w_pred) of the mixture weights + w_D,true·((T − T_true)/21 000 K)² (the CCT
+/// matters as much as daylight is in the mix) + Σ((b − b_true)/6)² where the camera is the PCA
+/// model. Terms for a fixed light or camera are absent.
+pub fn param_truth_term(
+    enc: &crate::model::EncoderOutput,
+    dec: &DecoderOutput,
+    truth: &crate::data::ParamTruth,
+) -> Option<Tensor<1>> {
+    use crate::physics::light::{CCT_SPAN_K, N_ILLUMINANTS};
+    use burn::tensor::activation::log_softmax;
+    let mut total: Option<Tensor<1>> = None;
+    let mut add = |t: Tensor<1>| {
+        total = Some(match total.take() {
+            Some(s) => s + t,
+            None => t,
+        })
+    };
+    if let (Some(z), Some(cct)) = (&enc.light_logits, &dec.cct) {
+        let n = z.dims()[0] as f64;
+        let w = truth.light_weights.clone();
+        let log_p = log_softmax(z.clone().narrow(1, 0, N_ILLUMINANTS), 1);
+        let kl = (w.clone() * (w.clone().clamp_min(1e-12).log() - log_p)).sum();
+        let w_d = w.narrow(1, 1, 1);
+        let cct_err = (((cct.clone() - truth.cct_k.clone()).div_scalar(CCT_SPAN_K)).powi_scalar(2)
+            * w_d)
+            .sum();
+        add((kl + cct_err).div_scalar(n));
+    }
+    if let Some(b) = &dec.b {
+        let n = b.dims()[0] as f64;
+        let err = ((b.clone() - truth.camera_b.clone()).div_scalar(6.0)).powi_scalar(2)
+            * truth.has_b.clone();
+        add(err.sum().div_scalar(n));
+    }
+    total
+}
+
 /// Σ_pixels ‖Δu‖² / N, Δu = (JᵀJ + λI)⁻¹Jᵀr per pixel (see `OptimConfig::w_gauss_newton`).
 pub fn gauss_newton_term(
     decoder: &Decoder,
@@ -366,6 +426,68 @@ pub struct Metrics {
     pub camera_b_mae: Option<f64>,
     /// Per Fitzpatrick group: (group, fmel MAE, fmel r, fblood MAE, fblood r, pixels).
     pub groups: Vec<(String, f64, f64, f64, f64, usize)>,
+    /// Over the images rendered with the PCA camera (a scene predicting light and camera):
+    /// the reconstruction PSNR, and the PSNR of decoding their *true* maps, light and camera
+    /// (what the decoder makes of the truth; the render used a finer spectral grid).
+    pub pca_psnr_db: Option<f64>,
+    pub truth_psnr_db: Option<f64>,
+}
+
+/// The true maps, light and camera of `chunk` as decoder input, and which images have them
+/// (rendered with the PCA camera); `None` unless the scene predicts both light and camera.
+fn truth_input(
+    decoder: &Decoder,
+    data: &Dataset,
+    chunk: &[usize],
+    device: &Device,
+) -> Option<(DecoderInput, Vec<bool>)> {
+    use crate::physics::light::{CCT_MIN_K, CCT_SPAN_K, N_ILLUMINANTS, N_LIGHT_PARAMS};
+    use crate::physics::skin::U_MIN;
+    use burn::tensor::TensorData;
+    let scene = &decoder.scene;
+    if scene.light.mode != crate::scene::Mode::Predicted
+        || scene.camera.mode != crate::scene::Mode::Predicted
+    {
+        return None;
+    }
+    let (um, ub) = data.truth_batch(chunk, device)?;
+    let n = chunk.len();
+    let logit = |u: f64| {
+        let u = u.clamp(1e-6, 1.0 - 1e-6);
+        (u / (1.0 - u)).ln() as f32
+    };
+    let (mut light, mut camera, mut has) = (
+        vec![0f32; n * N_LIGHT_PARAMS],
+        vec![0f32; n * 2],
+        vec![false; n],
+    );
+    for (j, &i) in chunk.iter().enumerate() {
+        let t = &data.items[i].truth.as_ref()?.meta;
+        for (k, w) in t.light_weights.iter().enumerate().take(N_ILLUMINANTS) {
+            light[j * N_LIGHT_PARAMS + k] = w.max(1e-30).ln() as f32;
+        }
+        light[j * N_LIGHT_PARAMS + N_ILLUMINANTS] = logit((t.cct_k - CCT_MIN_K) / CCT_SPAN_K);
+        if let Some(b) = t.camera_b {
+            has[j] = true;
+            for k in 0..2 {
+                camera[j * 2 + k] = logit((b[k] + 3.0) / 6.0);
+            }
+        }
+    }
+    Some((
+        DecoderInput {
+            u_mel: um.clamp_min(U_MIN),
+            u_blood: ub.clamp_min(U_MIN),
+            light_logits: Some(Tensor::from_data(
+                TensorData::new(light, [n, N_LIGHT_PARAMS]),
+                device,
+            )),
+            camera_logits: Some(Tensor::from_data(TensorData::new(camera, [n, 2]), device)),
+            shading: None,
+            specular: None,
+        },
+        has,
+    ))
 }
 
 /// Evaluate `model` on `indices` of `data` (inference mode, plain device).
@@ -376,6 +498,7 @@ pub fn evaluate(
     data: &Dataset,
     indices: &[usize],
     device: &Device,
+    refine_steps: crate::refine::Steps,
 ) -> Result<Metrics> {
     let model = model.valid();
     let mut m = Metrics::default();
@@ -388,16 +511,46 @@ pub fn evaluate(
     let (mut sq, mut count) = (0.0f64, 0.0f64);
     let (mut cct_err, mut cct_n, mut b_err, mut b_n) = (0.0, 0.0, 0.0, 0.0);
     let (mut loss_sum, mut app_sum) = (0.0, 0.0);
+    let (mut pca_sq, mut truth_sq, mut pca_count) = (0.0f64, 0.0f64, 0.0f64);
     let n_px = data.size * data.size;
     for chunk in indices.chunks(cfg.batch_size.max(1)) {
         let (x, mask) = data.batch(chunk, device);
         let enc = model.forward(x.clone());
-        let dec = decoder.forward(enc.decoder_input())?;
-        let l = loss(cfg, &dec, x.clone(), mask.clone());
+        let (input, dec) = crate::refine::refine_all(
+            decoder,
+            decoder.accept(enc.decoder_input()),
+            x.clone(),
+            mask.clone(),
+            refine_steps,
+        )?;
+        let mut l = loss(cfg, &dec, x.clone(), mask.clone());
+        if let Some(t) = data
+            .truth_batch(chunk, device)
+            .filter(|_| cfg.w_truth > 0.0)
+        {
+            let term = truth_term(&input, t, mask.clone());
+            l.total = l.total + term.mul_scalar(cfg.w_truth);
+        }
         loss_sum += to_vec(l.total)[0] as f64 * chunk.len() as f64;
         app_sum += to_vec(l.appearance)[0] as f64 * chunk.len() as f64;
         let pred = to_vec(dec.linear_srgb);
-        let xs = to_vec(x);
+        let xs = to_vec(x.clone());
+        if let Some((truth, has)) = truth_input(decoder, data, chunk, device) {
+            let t_rgb = to_vec(decoder.forward(truth)?.linear_srgb);
+            for (j, &i) in chunk.iter().enumerate() {
+                if !has[j] {
+                    continue;
+                }
+                for k in (0..n_px).filter(|&k| data.items[i].mask[k] > 0.5) {
+                    for c in 0..3 {
+                        let q = (j * 3 + c) * n_px + k;
+                        pca_sq += ((pred[q] - xs[q]) as f64).powi(2);
+                        truth_sq += ((t_rgb[q] - xs[q]) as f64).powi(2);
+                        pca_count += 1.0;
+                    }
+                }
+            }
+        }
         let pm = to_vec(dec.fmel);
         let pb = to_vec(dec.fblood);
         let cct = dec.cct.map(to_vec);
@@ -486,6 +639,9 @@ pub fn evaluate(
     }
     m.cct_mae_k = (cct_n > 0.0).then(|| cct_err / cct_n);
     m.camera_b_mae = (b_n > 0.0).then(|| b_err / b_n);
+    let psnr = |sq: f64| 10.0 * (pca_count / sq.max(1e-30)).log10();
+    m.pca_psnr_db = (pca_count > 0.0).then(|| psnr(pca_sq));
+    m.truth_psnr_db = (pca_count > 0.0).then(|| psnr(truth_sq));
     Ok(m)
 }
 
@@ -709,8 +865,22 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
             let dec = decoder.forward(enc.decoder_input())?;
             let mut l = loss(&cfg.train, &dec, x.clone(), mask.clone());
             if cfg.train.w_gauss_newton > 0.0 {
-                let gn = gauss_newton_term(&decoder, &enc, &dec, x, mask)?;
+                let gn = gauss_newton_term(&decoder, &enc, &dec, x, mask.clone())?;
                 l.total = l.total + gn.mul_scalar(cfg.train.w_gauss_newton);
+            }
+            if cfg.train.w_truth > 0.0 {
+                if let Some(t) = data.truth_batch(batch, &device) {
+                    let term = truth_term(&enc.decoder_input(), t, mask.clone());
+                    l.total = l.total + term.mul_scalar(cfg.train.w_truth);
+                }
+                let params = (cfg.train.w_truth_params > 0.0)
+                    .then(|| data.truth_params(batch, &device))
+                    .flatten()
+                    .and_then(|t| param_truth_term(&enc, &dec, &t));
+                if let Some(term) = params {
+                    l.total =
+                        l.total + term.mul_scalar(cfg.train.w_truth * cfg.train.w_truth_params);
+                }
             }
             let value = to_vec(l.total.clone())[0] as f64;
             if !value.is_finite() {
@@ -745,6 +915,7 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
                 &val_idx
             },
             &plain,
+            crate::refine::Steps::default(),
         )?;
         let row = format!(
             "{epoch},{train_loss:.6},{:.6},{:.3},{},{},{},{},{},{},{:.1}",

@@ -299,6 +299,61 @@ fn train_writes_metrics_and_checkpoints_and_resume_matches_an_uninterrupted_run(
         "state + the latest model and optimizer only: {ckpt:?}"
     );
 
+    // Refinement: on held-out albedos the refined maps fit better than the encoder's; under
+    // the light and camera the albedos were rendered with, they are the truth.
+    let scenes = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenes");
+    let evaluate = |data: &Path, extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "evaluate",
+            "--checkpoint",
+            full.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = bin().args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    for (name, scene) in [
+        ("heldout", None),
+        ("heldout_cal", Some("fixed_d65_canon40d.toml")),
+    ] {
+        let dir = tmp.path().join(name);
+        let mut args = vec![
+            "simulate",
+            "--out",
+            dir.to_str().unwrap(),
+            "--count",
+            "4",
+            "--size",
+            "16",
+            "--seed",
+            "77",
+        ];
+        let path = scene.map(|s| format!("{scenes}/{s}"));
+        if let Some(p) = &path {
+            args.extend(["--scene", p.as_str()]);
+        }
+        bin().args(&args).assert().success();
+    }
+    let (heldout, cal) = (tmp.path().join("heldout"), tmp.path().join("heldout_cal"));
+    let raw = evaluate(&heldout, &["--refine", "0"]);
+    let refined = evaluate(&heldout, &[]); // the run's refine_steps: 0 in TINY
+    assert_eq!(raw["psnr_db"], refined["psnr_db"]);
+    let refined = evaluate(&heldout, &["--refine", "10"]);
+    let psnr = |v: &serde_json::Value| v["psnr_db"].as_f64().unwrap();
+    assert!(
+        psnr(&refined) > psnr(&raw) + 3.0,
+        "{} vs {}",
+        psnr(&refined),
+        psnr(&raw)
+    );
+    let scene_file = format!("{scenes}/fixed_d65_canon40d.toml");
+    let known = evaluate(&cal, &["--refine", "10", "--scene", &scene_file]);
+    assert!(known["fblood_r"].as_f64().unwrap() > 0.95, "{known}");
+    assert!(known["fmel_r"].as_f64().unwrap() > 0.99, "{known}");
+
     // Stop after one epoch, then resume.
     train(&part, &["--stop-after", "1"]);
     assert_eq!(metrics_rows(&part).len(), 1);

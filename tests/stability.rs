@@ -1,6 +1,7 @@
 //! Property tests: random and adversarial pigments, logits, CCT, camera weights, pixel values
 //! and masks through the decoder and the whole model, forward and backward; every value and
-//! gradient finite. Then one training step on all-black, all-white and one-pixel-mask batches.
+//! gradient finite. Then one training step on all-black, all-white and one-pixel-mask batches
+//! (with every loss term), and the refinement of the maps, light and camera on them.
 
 use biofacenet::decoder::{Decoder, DecoderInput, to_vec};
 use biofacenet::model::ModelConfig;
@@ -167,7 +168,23 @@ fn one_step(x: Tensor<4>, mask: Tensor<4>) {
     let gn =
         biofacenet::train::gauss_newton_term(&dec, &enc, &out, x.clone(), mask.clone()).unwrap();
     assert!(to_vec(gn.clone())[0].is_finite());
-    let total = l.total + gn.mul_scalar(1e-3);
+    // The simulated-truth terms, at truths on the table's edges.
+    let [n, _, h, w] = x.dims();
+    let edge = Tensor::<3>::ones([n, h, w], &d);
+    let truth = (edge.clone(), edge.zeros_like().add_scalar(0.01));
+    let tt = biofacenet::train::truth_term(&enc.decoder_input(), truth, mask.clone());
+    assert!(to_vec(tt.clone())[0].is_finite());
+    let mut weights = vec![0f32; n * 14];
+    weights.iter_mut().step_by(14).for_each(|v| *v = 1.0);
+    let params = biofacenet::data::ParamTruth {
+        light_weights: Tensor::from_data(burn::tensor::TensorData::new(weights, [n, 14]), &d),
+        cct_k: Tensor::<2>::ones([n, 1], &d).mul_scalar(25000.0),
+        camera_b: Tensor::<2>::ones([n, 2], &d).mul_scalar(-2.0),
+        has_b: Tensor::<2>::ones([n, 1], &d),
+    };
+    let pt = biofacenet::train::param_truth_term(&enc, &out, &params).unwrap();
+    assert!(to_vec(pt.clone())[0].is_finite());
+    let total = l.total + gn.mul_scalar(1e-3) + tt + pt;
     let grads = GradientsParams::from_grads(total.backward(), &model);
     let model = AdamConfig::new().init().step(1e-3, model, grads);
     let out = dec
