@@ -31,7 +31,7 @@ PY
 echo "| maps from | fmel r | fblood r | fblood r within images | fblood r I–II / III–IV / V–VI | fblood MAE | PSNR dB | PSNR dB, PCA-camera images: fit / truth decoded | time (120 images) |"
 echo "|---|---|---|---|---|---|---|---|---|"
 row encoder --data "$heldout" --refine 0
-row refined --data "$heldout"
-row scene_search --data "$heldout" --refine-scene 30
+row refined --data "$heldout" --refine 10
+row scene_search --data "$heldout" --refine 10 --refine-scene 30
 row calibrated_encoder --data "$calibrated" --scene "$scene" --refine 0
-row calibrated --data "$calibrated" --scene "$scene"
+row calibrated --data "$calibrated" --scene "$scene" --refine 10
