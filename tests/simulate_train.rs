@@ -439,4 +439,12 @@ fn shipped_configs_parse() {
             .join(name);
         biofacenet::train::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
     }
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&scenes).unwrap() {
+        let path = entry.unwrap().path();
+        biofacenet::scene::Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        n += 1;
+    }
+    assert!(n >= 4, "{n} scene files");
 }
