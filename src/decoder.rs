@@ -133,6 +133,13 @@ impl DecoderInput {
     }
 }
 
+/// The inverse of the logistic σ, for a value clamped into (1e-6, 1 − 1e-6): the logit that
+/// puts a sigmoid-mapped parameter (a table coordinate, a CCT or a camera weight fraction) at u.
+pub fn logit(u: f64) -> f32 {
+    let u = u.clamp(1e-6, 1.0 - 1e-6);
+    (u / (1.0 - u)).ln() as f32
+}
+
 /// What the decoder produces.
 pub struct DecoderOutput {
     /// Linear sRGB, [N, 3, H, W].

@@ -101,11 +101,7 @@ pub fn refine(
         input.u_mel.clone().detach(),
         input.u_blood.clone().detach(),
     );
-    let mut out = decoder.forward(with_maps(
-        &input,
-        input.u_mel.clone(),
-        input.u_blood.clone(),
-    ))?;
+    let mut out = decoder.forward(input.clone())?;
     if steps == 0 {
         return Ok((input, out));
     }
@@ -141,11 +137,7 @@ pub fn refine(
             .clamp(1e-9, 1e9);
         input = with_maps(&input, u_mel, u_blood);
     }
-    out = decoder.forward(with_maps(
-        &input,
-        input.u_mel.clone(),
-        input.u_blood.clone(),
-    ))?;
+    out = decoder.forward(input.clone())?;
     Ok((input, out))
 }
 
@@ -174,6 +166,15 @@ fn with_globals(input: &DecoderInput, g: &[Tensor<2>]) -> DecoderInput {
     }
 }
 
+/// Each image's squared colour error over its masked pixels.
+fn image_sse(rgb: Tensor<4>, target: &Tensor<4>, mask: &Tensor<4>) -> Vec<f32> {
+    to_vec(
+        ((rgb - target.clone()) * mask.clone())
+            .powi_scalar(2)
+            .sum_dims(&[1, 2, 3]),
+    )
+}
+
 /// Finite-difference step of the light and camera logits.
 const H_GLOBAL: f64 = 3e-3;
 
@@ -182,13 +183,14 @@ const H_GLOBAL: f64 = 3e-3;
 /// logits are bounded by their sigmoids). The per-pixel blocks are eliminated (Schur
 /// complement), leaving a 17 × 17 system per image; one damping per image, a step kept only
 /// where it lowers that image's error. Each step costs 3 + (number of logits) decodes.
+/// Returns the refined input and each image's masked squared colour error there.
 pub fn refine_scene(
     decoder: &Decoder,
     input: DecoderInput,
     target: Tensor<4>,
     mask: Tensor<4>,
     steps: usize,
-) -> Result<DecoderInput> {
+) -> Result<(DecoderInput, Vec<f32>)> {
     let mut input = with_maps(
         &input,
         input.u_mel.clone().detach(),
@@ -197,28 +199,19 @@ pub fn refine_scene(
     let mut g = globals(&input);
     let widths: Vec<usize> = g.iter().map(|t| t.dims()[1]).collect();
     let k_total: usize = widths.iter().sum();
-    if steps == 0 || k_total == 0 {
-        return Ok(input);
-    }
     let target = target.detach();
     let [n, _, h, w] = target.dims();
     let p = h * w;
     let device = target.device();
     let decode = |inp: &DecoderInput| -> Result<Tensor<4>> {
-        Ok(decoder
-            .forward(with_maps(inp, inp.u_mel.clone(), inp.u_blood.clone()))?
-            .linear_srgb
-            .detach())
+        Ok(decoder.forward(inp.clone())?.linear_srgb.detach())
     };
-    let sse = |rgb: Tensor<4>| {
-        to_vec(
-            ((rgb - target.clone()) * mask.clone())
-                .powi_scalar(2)
-                .sum_dims(&[1, 2, 3]),
-        )
-    };
+    let sse = |rgb: Tensor<4>| image_sse(rgb, &target, &mask);
     let mut rgb = decode(&input)?;
     let mut current = sse(rgb.clone());
+    if k_total == 0 {
+        return Ok((input, current));
+    }
     let mut mu = vec![1e-3f64; n];
     for _ in 0..steps {
         // Jacobians: maps per pixel, logits per image (both by forward differences).
@@ -383,7 +376,7 @@ pub fn refine_scene(
         rgb = rgb.clone() + (cand_rgb - rgb) * k4;
         input = with_globals(&with_maps(&input, u_mel, u_blood), &g);
     }
-    Ok(input)
+    Ok((input, current))
 }
 
 /// How many refinement steps of each kind (see `ModelConfig::refine_steps`).
@@ -403,8 +396,8 @@ type Candidate = (Option<Vec<f32>>, Option<Vec<f32>>);
 /// draws them; daylight at 5000, 6500, 10 000 and 18 000 K) × camera b at the PCA mean and
 /// (±1.2, ±1.2). Only the predicted parts vary.
 fn scene_candidates(light: bool, camera: bool) -> Vec<Candidate> {
+    use crate::decoder::logit;
     use crate::physics::light::{CCT_MIN_K, CCT_SPAN_K, N_ILLUMINANTS, N_LIGHT_PARAMS};
-    let logit = |u: f64| (u / (1.0 - u)).ln() as f32;
     let mut lights = Vec::new();
     let mut add = |dominant: usize, cct: f64| {
         let mut z = vec![0f32; N_LIGHT_PARAMS];
@@ -492,13 +485,7 @@ pub fn search_scene(
 ) -> Result<DecoderInput> {
     let n = target.dims()[0];
     let device = target.device();
-    let sse = |rgb: Tensor<4>| {
-        to_vec(
-            ((rgb - target.clone()) * mask.clone())
-                .powi_scalar(2)
-                .sum_dims(&[1, 2, 3]),
-        )
-    };
+    let sse = |rgb: Tensor<4>| image_sse(rgb, &target, &mask);
     let rows = |v: &[f32]| {
         let width = v.len();
         Tensor::<2>::from_data(
@@ -544,14 +531,13 @@ pub fn search_scene(
     let mut best: Option<(DecoderInput, Vec<f32>)> = None;
     for rank in 0..SEARCH_KEEP.min(cands.len()) {
         let pick: Vec<usize> = ranked.iter().map(|r| r[rank]).collect();
-        let fitted = refine_scene(
+        let (fitted, err) = refine_scene(
             decoder,
             gather(&cands, &pick),
             target.clone(),
             mask.clone(),
             SEARCH_JOINT_STEPS,
         )?;
-        let err = sse(decoder.forward(fitted.clone())?.linear_srgb);
         best = Some(match best {
             None => (fitted, err),
             Some((old, old_err)) => {
@@ -580,7 +566,7 @@ pub fn refine_all(
     let scene_predicted = input.light_logits.is_some() || input.camera_logits.is_some();
     let input = if steps.scene > 0 && scene_predicted {
         let found = search_scene(decoder, input, target.clone(), mask.clone())?;
-        refine_scene(decoder, found, target.clone(), mask.clone(), steps.scene)?
+        refine_scene(decoder, found, target.clone(), mask.clone(), steps.scene)?.0
     } else {
         input
     };

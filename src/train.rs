@@ -452,10 +452,7 @@ fn truth_input(
     }
     let (um, ub) = data.truth_batch(chunk, device)?;
     let n = chunk.len();
-    let logit = |u: f64| {
-        let u = u.clamp(1e-6, 1.0 - 1e-6);
-        (u / (1.0 - u)).ln() as f32
-    };
+    use crate::decoder::logit;
     let (mut light, mut camera, mut has) = (
         vec![0f32; n * N_LIGHT_PARAMS],
         vec![0f32; n * 2],
@@ -524,10 +521,10 @@ pub fn evaluate(
             refine_steps,
         )?;
         let mut l = loss(cfg, &dec, x.clone(), mask.clone());
-        if let Some(t) = data
-            .truth_batch(chunk, device)
-            .filter(|_| cfg.w_truth > 0.0)
-        {
+        let truth = (cfg.w_truth > 0.0)
+            .then(|| data.truth_batch(chunk, device))
+            .flatten();
+        if let Some(t) = truth {
             let term = truth_term(&input, t, mask.clone());
             l.total = l.total + term.mul_scalar(cfg.w_truth);
         }
