@@ -426,20 +426,33 @@ fn plot_err<E: std::fmt::Display>(e: E) -> Error {
     Error::Internal(format!("plot: {e}"))
 }
 
-fn plot_knobs(rows: &[KnobRow], front: &[usize], path: &Path) -> Result<()> {
+type Root<'a> =
+    plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A white PNG of `size` drawn by `draw`, written aside and renamed into place.
+fn write_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<()> {
     use plotters::prelude::*;
     register_font();
     let tmp = path.with_extension("png.tmp.png");
     {
-        let root = BitMapBackend::new(&tmp, (1000, 640)).into_drawing_area();
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
+        draw(&root)?;
+        root.present().map_err(plot_err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+fn plot_knobs(rows: &[KnobRow], front: &[usize], path: &Path) -> Result<()> {
+    use plotters::prelude::*;
+    write_png(path, (1000, 640), |root| {
         let (tmin, tmax) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
             (a.min(r.time_ms), b.max(r.time_ms))
         });
         let (emin, emax) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
             (a.min(r.de2000_max.max(1e-6)), b.max(r.de2000_max))
         });
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "Decoder knobs: colour error against time (lower left is better)",
                 ("sans-serif", 22),
@@ -506,18 +519,13 @@ fn plot_knobs(rows: &[KnobRow], front: &[usize], path: &Path) -> Result<()> {
             .label_font(("sans-serif", 14))
             .draw()
             .map_err(plot_err)?;
-        root.present().map_err(plot_err)?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        Ok(())
+    })
 }
 
 fn plot_training(points: &[TrainPoint], path: &Path) -> Result<()> {
     use plotters::prelude::*;
-    register_font();
-    let tmp = path.with_extension("png.tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 560)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
+    write_png(path, (900, 560), |root| {
         let tmax = points
             .iter()
             .map(|p| p.seconds)
@@ -526,7 +534,7 @@ fn plot_training(points: &[TrainPoint], path: &Path) -> Result<()> {
         let (lmin, lmax) = points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
             (a.min(p.val_loss), b.max(p.val_loss))
         });
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "Training: validation loss against wall time",
                 ("sans-serif", 22),
@@ -565,9 +573,8 @@ fn plot_training(points: &[TrainPoint], path: &Path) -> Result<()> {
             .label_font(("sans-serif", 14))
             .draw()
             .map_err(plot_err)?;
-        root.present().map_err(plot_err)?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        Ok(())
+    })
 }
 
 pub fn markdown(s: &Summary) -> String {
