@@ -18,7 +18,6 @@ use anyhow::{Context, Result, bail};
 use biofacenet::data::{Dataset, Transfer};
 use biofacenet::decoder::{Decoder, DecoderInput, logit, to_vec};
 use biofacenet::physics::light::{CCT_MIN_K, CCT_SPAN_K, N_ILLUMINANTS, N_LIGHT_PARAMS};
-use biofacenet::physics::skin::FBLOOD_MAX;
 use biofacenet::refine::{refine_scene, search_scene};
 use biofacenet::scene::Scene;
 use biofacenet::simulate::fitzpatrick_group;
@@ -54,6 +53,12 @@ fn main() -> Result<()> {
         .map_or(Ok(data.items.len()), |s| s.parse())
         .context("COUNT")?
         .min(data.items.len());
+    if data.items[..count].iter().any(|i| i.truth.is_none()) {
+        bail!(
+            "{}: expected a simulated set with truth/ (made by `biofacenet simulate`)",
+            args[0]
+        );
+    }
     let device = Device::flex();
     let decoder = Decoder::new(&scene, &device)?;
     let idx: Vec<usize> = (0..count).collect();
@@ -82,8 +87,7 @@ fn main() -> Result<()> {
                 u_blood: start.u_blood.clone().mul_scalar(s.cbrt()).clamp(0.0, 1.0),
                 ..start.clone()
             };
-            let (fitted, sse) =
-                refine_scene(&decoder, input, target.clone(), mask.clone(), steps)?;
+            let (fitted, sse) = refine_scene(&decoder, input, target.clone(), mask.clone(), steps)?;
             let fb = to_vec(decoder.forward(fitted)?.fblood);
             fits[k].sse.extend(sse);
             fits[k].fblood.extend(fb.chunks(pixels).map(|c| c.to_vec()));
@@ -109,15 +113,18 @@ fn main() -> Result<()> {
         })
         .collect();
     let score = |choose: &dyn Fn(usize) -> usize| {
-        let (mut all, mut pca, mut named) =
-            (Agreement::default(), Agreement::default(), Agreement::default());
+        let (mut all, mut pca, mut named) = (
+            Agreement::default(),
+            Agreement::default(),
+            Agreement::default(),
+        );
         let mut groups: Vec<(&str, Agreement)> = ["I-II", "III-IV", "V-VI"]
             .iter()
             .map(|g| (*g, Agreement::default()))
             .collect();
         for (i, &item) in idx.iter().enumerate() {
             let it = &data.items[item];
-            let truth = it.truth.as_ref().expect("checked above");
+            let truth = it.truth.as_ref().expect("truth checked on load");
             let fb = &fits[choose(i)].fblood[i];
             let group = fitzpatrick_group(truth.meta.skin_type);
             for k in 0..pixels {
@@ -143,15 +150,30 @@ fn main() -> Result<()> {
             named.pearson(),
             groups
                 .iter()
-                .map(|g| format!("{:.3}", g.1.pearson()))
+                .map(|g| if g.1.count() > 1 {
+                    format!("{:.3}", g.1.pearson())
+                } else {
+                    "—".into()
+                })
                 .collect::<Vec<_>>()
                 .join(" / ")
         )
     };
 
-    println!("image\tskin type\tcamera\t{}\tpicked s", scales.iter().map(|s| format!("SSE at s={s}")).collect::<Vec<_>>().join("\t"));
+    println!(
+        "image\tskin type\tcamera\t{}\tpicked s",
+        scales
+            .iter()
+            .map(|s| format!("SSE at s={s}"))
+            .collect::<Vec<_>>()
+            .join("\t")
+    );
     for (i, &item) in idx.iter().enumerate() {
-        let meta = &data.items[item].truth.as_ref().expect("checked").meta;
+        let meta = &data.items[item]
+            .truth
+            .as_ref()
+            .expect("truth checked on load")
+            .meta;
         println!(
             "{}\t{}\t{}\t{}\t{}",
             meta.id,
@@ -169,7 +191,11 @@ fn main() -> Result<()> {
     let picked_one = |f: &dyn Fn(bool) -> bool| {
         let (mut n, mut hit) = (0, 0);
         for (i, &item) in idx.iter().enumerate() {
-            let meta = &data.items[item].truth.as_ref().expect("checked").meta;
+            let meta = &data.items[item]
+                .truth
+                .as_ref()
+                .expect("truth checked on load")
+                .meta;
             if f(meta.camera_b.is_some()) {
                 n += 1;
                 hit += usize::from(Some(pick[i]) == truth_at);
@@ -177,10 +203,7 @@ fn main() -> Result<()> {
         }
         format!("{hit}/{n}")
     };
-    println!(
-        "\n{count} images, {steps} joint steps, scene {}, FBLOOD_MAX {FBLOOD_MAX}",
-        args[1]
-    );
+    println!("\n{count} images, {steps} joint steps, scene {}", args[1]);
     for (k, s) in scales.iter().enumerate() {
         println!("started at s = {s}: {}", score(&|_| k));
     }
