@@ -143,18 +143,14 @@ fn main() -> Result<()> {
             }
         }
         format!(
-            "fblood r {:.3} (MAE {:.4}); PCA cameras {:.3}, database cameras {:.3}; I-II / III-IV / V-VI {}",
-            all.pearson(),
+            "fblood r {} (MAE {:.4}); PCA cameras {}, database cameras {}; I-II / III-IV / V-VI {}",
+            r_or_dash(&all),
             all.mae(),
-            pca.pearson(),
-            named.pearson(),
+            r_or_dash(&pca),
+            r_or_dash(&named),
             groups
                 .iter()
-                .map(|g| if g.1.count() > 1 {
-                    format!("{:.3}", g.1.pearson())
-                } else {
-                    "—".into()
-                })
+                .map(|g| r_or_dash(&g.1))
                 .collect::<Vec<_>>()
                 .join(" / ")
         )
@@ -215,6 +211,15 @@ fn main() -> Result<()> {
         picked_one(&|pca| !pca)
     );
     Ok(())
+}
+
+/// Pearson r to 3 decimals, or "—" where there are too few pixels for one.
+fn r_or_dash(a: &Agreement) -> String {
+    if a.count() > 1 {
+        format!("{:.3}", a.pearson())
+    } else {
+        "—".into()
+    }
 }
 
 /// The oracle start: the true maps, and a light / camera guess that knows only each image's
