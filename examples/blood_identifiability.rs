@@ -1,7 +1,7 @@
 //! Does the colour error single out each image's true blood level once the light and camera are
 //! unknown? For every image of a simulated set, the true maps with blood scaled by each factor
 //! `s` (the per-image blood level the encoder has to get right for a pixelwise r across images)
-//! start a joint Levenberg–Marquardt fit of maps, light and camera (`refine::refine_scene`,
+//! start a joint Levenberg–Marquardt fit of maps, light and camera (`learn::refine::scene::refine_scene`,
 //! the colour L2 alone), from one light / camera guess that knows only the dominant illuminant
 //! (logit 3, CCT 6500 K, camera b = 0). Then, per image, the factor whose fit reproduces the
 //! albedo best is picked. If the loss identified the blood level, the pick would be s = 1.
@@ -15,13 +15,13 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use biofacenet::data::{Dataset, Transfer};
 use biofacenet::decoder::{Decoder, DecoderInput, logit, to_vec};
+use biofacenet::learn::data::{Dataset, Transfer};
+use biofacenet::learn::evaluate::Agreement;
+use biofacenet::learn::refine::scene::{refine_scene, search_scene};
 use biofacenet::physics::light::{CCT_MIN_K, CCT_SPAN_K, N_ILLUMINANTS, N_LIGHT_PARAMS};
-use biofacenet::refine::{refine_scene, search_scene};
 use biofacenet::scene::Scene;
 use biofacenet::simulate::fitzpatrick_group;
-use biofacenet::train::Agreement;
 use burn::tensor::{Device, Tensor, TensorData};
 
 const BATCH: usize = 12;
@@ -32,38 +32,61 @@ struct Fit {
     fblood: Vec<Vec<f32>>,
 }
 
-fn main() -> Result<()> {
+/// The command line.
+struct Args {
+    data: String,
+    scene: String,
+    steps: usize,
+    count: Option<usize>,
+    scales: Vec<f64>,
+}
+
+fn parse_args() -> Result<Args> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 2 {
         bail!("usage: blood_identifiability DATA SCENE [STEPS] [COUNT] [SCALES]");
     }
-    let scene = Scene::load(Path::new(&args[1]))?;
-    let steps: usize = args.get(2).map_or(Ok(40), |s| s.parse()).context("STEPS")?;
-    let scales: Vec<f64> = args
-        .get(4)
-        .map_or("0.7,0.85,1,1.2,1.4", |s| s.as_str())
-        .split(',')
-        .map(|s| s.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .context("SCALES: comma-separated numbers")?;
-    let size = 64;
-    let data = Dataset::load(Path::new(&args[0]), size, Transfer::Srgb)?;
-    let count: usize = args
-        .get(3)
-        .map_or(Ok(data.items.len()), |s| s.parse())
-        .context("COUNT")?
-        .min(data.items.len());
-    if data.items[..count].iter().any(|i| i.truth.is_none()) {
-        bail!(
-            "{}: expected a simulated set with truth/ (made by `biofacenet simulate`)",
-            args[0]
-        );
-    }
-    let device = Device::flex();
-    let decoder = Decoder::new(&scene, &device)?;
-    let idx: Vec<usize> = (0..count).collect();
-    let pixels = size * size;
+    Ok(Args {
+        data: args[0].clone(),
+        scene: args[1].clone(),
+        steps: args.get(2).map_or(Ok(40), |s| s.parse()).context("STEPS")?,
+        count: args
+            .get(3)
+            .map(|s| s.parse())
+            .transpose()
+            .context("COUNT")?,
+        scales: args
+            .get(4)
+            .map_or("0.7,0.85,1,1.2,1.4", |s| s.as_str())
+            .split(',')
+            .map(|s| s.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .context("SCALES: comma-separated numbers")?,
+    })
+}
 
+/// The fits of one set of images, one per blood scale, and the scale picked per image.
+struct Study {
+    data: Dataset,
+    idx: Vec<usize>,
+    pixels: usize,
+    scales: Vec<f64>,
+    fits: Vec<Fit>,
+    pick: Vec<usize>,
+}
+
+/// Per batch: the start (oracle or blind), then, for each scale, the start's blood scaled and
+/// `steps` joint steps. Returns the fits and the seconds spent per scale.
+fn run_fits(
+    decoder: &Decoder,
+    data: &Dataset,
+    idx: &[usize],
+    scales: &[f64],
+    steps: usize,
+    device: &Device,
+) -> Result<(Vec<Fit>, Vec<f64>)> {
+    let size = data.size;
+    let pixels = size * size;
     let blind = std::env::var("START").is_ok_and(|v| v == "search");
     let mut fits: Vec<Fit> = scales
         .iter()
@@ -74,11 +97,11 @@ fn main() -> Result<()> {
         .collect();
     let mut seconds = vec![0f64; scales.len()];
     for chunk in idx.chunks(BATCH) {
-        let (target, mask) = data.batch(chunk, &device);
+        let (target, mask) = data.batch(chunk, device);
         let start = if blind {
-            blind_start(&decoder, chunk.len(), &target, &mask, size)?
+            blind_start(decoder, chunk.len(), &target, &mask, size)?
         } else {
-            oracle_start(&decoder, &data, chunk, &device)?
+            oracle_start(decoder, data, chunk, device)?
         };
         for (k, &s) in scales.iter().enumerate() {
             let t0 = std::time::Instant::now();
@@ -87,21 +110,21 @@ fn main() -> Result<()> {
                 u_blood: start.u_blood.clone().mul_scalar(s.cbrt()).clamp(0.0, 1.0),
                 ..start.clone()
             };
-            let (fitted, sse) = refine_scene(&decoder, input, target.clone(), mask.clone(), steps)?;
+            let (fitted, sse) = refine_scene(decoder, input, target.clone(), mask.clone(), steps)?;
             let fb = to_vec(decoder.forward(fitted)?.fblood);
             fits[k].sse.extend(sse);
             fits[k].fblood.extend(fb.chunks(pixels).map(|c| c.to_vec()));
             seconds[k] += t0.elapsed().as_secs_f64();
         }
     }
-    for (s, t) in scales.iter().zip(&seconds) {
-        eprintln!("s = {s}: {t:.0} s");
-    }
+    Ok((fits, seconds))
+}
 
-    // Per image: the factor with the lowest error.
-    let pick: Vec<usize> = (0..count)
+/// Per image: the factor with the lowest error.
+fn pick_lowest(fits: &[Fit], count: usize) -> Vec<usize> {
+    (0..count)
         .map(|i| {
-            (0..scales.len())
+            (0..fits.len())
                 .min_by(|&a, &b| {
                     let key = |k: usize| {
                         let e = fits[k].sse[i];
@@ -111,8 +134,20 @@ fn main() -> Result<()> {
                 })
                 .unwrap_or(0)
         })
-        .collect();
-    let score = |choose: &dyn Fn(usize) -> usize| {
+        .collect()
+}
+
+impl Study {
+    fn meta(&self, i: usize) -> &biofacenet::simulate::Truth {
+        &self.data.items[self.idx[i]]
+            .truth
+            .as_ref()
+            .expect("truth checked on load")
+            .meta
+    }
+
+    /// fblood r of the maps `choose` picks per image: overall, per camera kind and group.
+    fn score(&self, choose: &dyn Fn(usize) -> usize) -> String {
         let (mut all, mut pca, mut named) = (
             Agreement::default(),
             Agreement::default(),
@@ -122,12 +157,12 @@ fn main() -> Result<()> {
             .iter()
             .map(|g| (*g, Agreement::default()))
             .collect();
-        for (i, &item) in idx.iter().enumerate() {
-            let it = &data.items[item];
+        for (i, &item) in self.idx.iter().enumerate() {
+            let it = &self.data.items[item];
             let truth = it.truth.as_ref().expect("truth checked on load");
-            let fb = &fits[choose(i)].fblood[i];
+            let fb = &self.fits[choose(i)].fblood[i];
             let group = fitzpatrick_group(truth.meta.skin_type);
-            for k in 0..pixels {
+            for k in 0..self.pixels {
                 if it.mask[k] > 0.5 {
                     let (p, t) = (f64::from(fb[k]), f64::from(truth.fblood[k]));
                     all.add(p, t);
@@ -154,61 +189,90 @@ fn main() -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(" / ")
         )
-    };
-
-    println!(
-        "image\tskin type\tcamera\t{}\tpicked s",
-        scales
-            .iter()
-            .map(|s| format!("SSE at s={s}"))
-            .collect::<Vec<_>>()
-            .join("\t")
-    );
-    for (i, &item) in idx.iter().enumerate() {
-        let meta = &data.items[item]
-            .truth
-            .as_ref()
-            .expect("truth checked on load")
-            .meta;
-        println!(
-            "{}\t{}\t{}\t{}\t{}",
-            meta.id,
-            meta.skin_type,
-            meta.camera_name.as_deref().unwrap_or("PCA b"),
-            (0..scales.len())
-                .map(|k| format!("{:.2e}", fits[k].sse[i]))
-                .collect::<Vec<_>>()
-                .join("\t"),
-            scales[pick[i]]
-        );
     }
-    let truth_at = scales.iter().position(|&s| (s - 1.0).abs() < 1e-12);
-    // How many images (all, or with a PCA / a database camera) picked s = 1.
-    let picked_one = |f: &dyn Fn(bool) -> bool| {
+
+    /// One line per image: its errors at every scale and the scale picked.
+    fn print_images(&self) {
+        println!(
+            "image\tskin type\tcamera\t{}\tpicked s",
+            self.scales
+                .iter()
+                .map(|s| format!("SSE at s={s}"))
+                .collect::<Vec<_>>()
+                .join("\t")
+        );
+        for i in 0..self.idx.len() {
+            let meta = self.meta(i);
+            println!(
+                "{}\t{}\t{}\t{}\t{}",
+                meta.id,
+                meta.skin_type,
+                meta.camera_name.as_deref().unwrap_or("PCA b"),
+                (0..self.scales.len())
+                    .map(|k| format!("{:.2e}", self.fits[k].sse[i]))
+                    .collect::<Vec<_>>()
+                    .join("\t"),
+                self.scales[self.pick[i]]
+            );
+        }
+    }
+
+    /// How many images (of those `f` selects by "has a PCA camera") picked s = 1.
+    fn picked_one(&self, f: &dyn Fn(bool) -> bool) -> String {
+        let truth_at = self.scales.iter().position(|&s| (s - 1.0).abs() < 1e-12);
         let (mut n, mut hit) = (0, 0);
-        for (i, &item) in idx.iter().enumerate() {
-            let meta = &data.items[item]
-                .truth
-                .as_ref()
-                .expect("truth checked on load")
-                .meta;
-            if f(meta.camera_b.is_some()) {
+        for i in 0..self.idx.len() {
+            if f(self.meta(i).camera_b.is_some()) {
                 n += 1;
-                hit += usize::from(Some(pick[i]) == truth_at);
+                hit += usize::from(Some(self.pick[i]) == truth_at);
             }
         }
         format!("{hit}/{n}")
-    };
-    println!("\n{count} images, {steps} joint steps, scene {}", args[1]);
-    for (k, s) in scales.iter().enumerate() {
-        println!("started at s = {s}: {}", score(&|_| k));
     }
-    println!("lowest error picked: {}", score(&|i| pick[i]));
+}
+
+fn main() -> Result<()> {
+    let args = parse_args()?;
+    let scene = Scene::load(Path::new(&args.scene))?;
+    let size = 64;
+    let data = Dataset::load(Path::new(&args.data), size, Transfer::Srgb)?;
+    let count = args.count.unwrap_or(data.items.len()).min(data.items.len());
+    if data.items[..count].iter().any(|i| i.truth.is_none()) {
+        bail!(
+            "{}: expected a simulated set with truth/ (made by `biofacenet simulate`)",
+            args.data
+        );
+    }
+    let device = Device::flex();
+    let decoder = Decoder::new(&scene, &device)?;
+    let idx: Vec<usize> = (0..count).collect();
+    let (fits, seconds) = run_fits(&decoder, &data, &idx, &args.scales, args.steps, &device)?;
+    for (s, t) in args.scales.iter().zip(&seconds) {
+        eprintln!("s = {s}: {t:.0} s");
+    }
+    let pick = pick_lowest(&fits, count);
+    let study = Study {
+        data,
+        idx,
+        pixels: size * size,
+        scales: args.scales,
+        fits,
+        pick,
+    };
+    study.print_images();
+    println!(
+        "\n{count} images, {} joint steps, scene {}",
+        args.steps, args.scene
+    );
+    for (k, s) in study.scales.iter().enumerate() {
+        println!("started at s = {s}: {}", study.score(&|_| k));
+    }
+    println!("lowest error picked: {}", study.score(&|i| study.pick[i]));
     println!(
         "s = 1 picked for {} images (PCA cameras {}, database cameras {})",
-        picked_one(&|_| true),
-        picked_one(&|pca| pca),
-        picked_one(&|pca| !pca)
+        study.picked_one(&|_| true),
+        study.picked_one(&|pca| pca),
+        study.picked_one(&|pca| !pca)
     );
     Ok(())
 }

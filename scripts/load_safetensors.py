@@ -4,7 +4,7 @@
     pip install safetensors numpy
     python3 scripts/load_safetensors.py runs/default/model.safetensors
 
-Names follow PyTorch's state_dict convention (see src/export.rs): Conv2d weights
+Names follow PyTorch's state_dict convention (see src/learn/export.rs): Conv2d weights
 [out, in, kh, kw], Linear weights [out, in], BatchNorm weight/bias/running_mean/running_var.
 """
 import json

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The biofacenet encoder in PyTorch, for a step-time ratio against burn on the same machine.
 
-Optional for users, never run in CI. Same architecture as src/model.rs: a U-Net of
+Optional for users, never run in CI. Same architecture as src/learn/model.rs: a U-Net of
 (3x3 conv -> BatchNorm -> ReLU) x 2 blocks, 2x2 max pooling, bilinear upsampling
 (align_corners=False) with skip concatenation, a 1x1 output conv to the fmel/fblood maps, and
 two fully connected heads (light: 15, camera: 2) on the global-average-pooled bottleneck.

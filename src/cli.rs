@@ -1,14 +1,17 @@
 //! The command line: parses arguments and calls the library. Exit codes: 0 ok, 2 bad input,
 //! 1 internal failure.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::inspect::{self, CameraChoice};
+use crate::learn::config::TrainConfig;
 use crate::physics::skin::Preset;
+use crate::scene::Scene;
+use crate::video::synthesize::plan::{Job, Manifest, Modulation, parse_shard};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -32,190 +35,214 @@ pub enum Command {
         what: InspectCmd,
     },
     /// Synthetic UV albedo maps with exact ground truth.
-    Simulate {
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long, default_value_t = 100)]
-        count: usize,
-        #[arg(long, default_value_t = 64)]
-        size: usize,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Scene TOML (fixes light / camera / preset when it says so).
-        #[arg(long)]
-        scene: Option<PathBuf>,
-        /// Replace an existing output folder.
-        #[arg(long)]
-        force: bool,
-    },
+    Simulate(SimulateArgs),
     /// Train the encoder through the physics decoder (no --data: on the config's simulated set).
-    Train {
-        /// Training config TOML (default: the embedded configs/default.toml; on --resume, the run's own).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        data: Option<PathBuf>,
-        #[arg(long, default_value = "runs/default")]
-        out: PathBuf,
-        /// Continue a stopped run from its last checkpoint.
-        #[arg(long)]
-        resume: bool,
-        #[arg(long)]
-        force: bool,
-        /// Stop after this many epochs (the run can be resumed).
-        #[arg(long)]
-        stop_after: Option<usize>,
-    },
+    Train(TrainArgs),
     /// Score a checkpoint against a simulated dataset's ground truth (JSON on stdout).
-    Evaluate {
-        /// A training run folder.
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// A simulated dataset (with truth/).
-        #[arg(long)]
-        data: PathBuf,
-        /// Use the last checkpoint instead of the best one.
-        #[arg(long)]
-        last: bool,
-        /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
-        #[arg(long)]
-        refine: Option<usize>,
-        /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
-        #[arg(long)]
-        refine_scene: Option<usize>,
-        /// Decode under this scene TOML instead of the run's (e.g. a fixed, calibrated light
-        /// and camera; the encoder's predictions for what it fixes are dropped).
-        #[arg(long)]
-        scene: Option<PathBuf>,
-    },
+    Evaluate(EvaluateArgs),
     /// Decompose albedo image(s) into melanin / blood maps, light and camera.
-    Decompose {
-        /// A training run folder.
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// An image file, or a folder of them (a simulated dataset's albedo/ is found).
-        #[arg(long)]
-        input: PathBuf,
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long)]
-        force: bool,
-        /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
-        #[arg(long)]
-        refine: Option<usize>,
-        /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
-        #[arg(long)]
-        refine_scene: Option<usize>,
-    },
+    Decompose(DecomposeArgs),
     /// Export a run's best model to safetensors (PyTorch names and layout).
-    Export {
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// Default: RUN/model.safetensors.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long)]
-        force: bool,
-    },
+    Export(ExportArgs),
     /// A face video whose skin pulses with a PPG waveform (or a manifest of them).
-    Synthesize {
-        /// Output folder (frames/, ppg.csv, mask.png, meta.json).
-        #[arg(long, required_unless_present = "manifest")]
-        out: Option<PathBuf>,
-        /// A CSV (`time_s,ppg`, or one column with --ppg-rate) or `synthetic:hr=72[,hrv=0.03,notch=0.4,resp=15,resp_depth=0.1,seed=0]`.
-        #[arg(long, required_unless_present = "manifest")]
-        ppg: Option<String>,
-        /// Sample rate of a single-column PPG CSV, Hz.
-        #[arg(long)]
-        ppg_rate: Option<f64>,
-        /// A simulated sample, SIM_DIR/ID (maps, light and camera from its ground truth).
-        #[arg(long, conflicts_with_all = ["albedo", "checkpoint"])]
-        truth: Option<PathBuf>,
-        /// An albedo image, decomposed with --checkpoint.
-        #[arg(long, requires = "checkpoint")]
-        albedo: Option<PathBuf>,
-        #[arg(long, requires = "albedo")]
-        checkpoint: Option<PathBuf>,
-        #[arg(long, default_value_t = 30.0)]
-        fps: f64,
-        #[arg(long, default_value_t = 70.0)]
-        seconds: f64,
-        /// Scene TOML: fixed light / camera, and the `[video]` effects (noise, quantisation, intensity, motion).
-        #[arg(long)]
-        scene: Option<PathBuf>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Resample the maps to this many pixels a side.
-        #[arg(long)]
-        size: Option<usize>,
-        /// `depth` (fblood·(1 + d·p̃), p̃ in [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
-        #[arg(long, default_value = "depth")]
-        modulation: String,
-        /// The depth d of `--modulation depth`.
-        #[arg(long, default_value_t = crate::video::DEFAULT_DEPTH)]
-        depth: f64,
-        /// PNG bit depth of the frames.
-        #[arg(long, default_value_t = 8)]
-        bits: u8,
-        /// Also write video.npy (float32 T×H×W×3).
-        #[arg(long)]
-        npy: bool,
-        /// `auto`/`table`: RGB lookup table; `full`: spectral decode per pixel.
-        #[arg(long, value_enum, default_value_t = crate::video::RenderPath::Auto)]
-        path: crate::video::RenderPath,
-        #[arg(long, default_value_t = 128)]
-        table_size: usize,
-        /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
-        #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo"])]
-        manifest: Option<PathBuf>,
-        /// With --manifest: run jobs whose index % N == I.
-        #[arg(long, requires = "manifest")]
-        shard: Option<String>,
-        #[arg(long)]
-        force: bool,
-    },
+    Synthesize(SynthesizeArgs),
     /// Recover the pulse from a video (frames folder or .npy): HR, and metrics against a ground truth (JSON).
-    Pulse {
-        #[arg(long)]
-        video: PathBuf,
-        #[arg(long, default_value_t = 30.0)]
-        fps: f64,
-        /// Skin mask PNG (default: mask.png beside the video, else non-black pixels).
-        #[arg(long)]
-        mask: Option<PathBuf>,
-        /// Ground-truth PPG CSV (`time_s,ppg`, e.g. a synthesized video's ppg.csv).
-        #[arg(long)]
-        gt: Option<PathBuf>,
-        /// pos, chrom, green or all.
-        #[arg(long, default_value = "all")]
-        method: String,
-        /// Include every 30 s window in the output.
-        #[arg(long)]
-        windows: bool,
-        /// Heart rate from the spectrum: `harmonic` (max P(f) + P(2f)) or `peak`.
-        #[arg(long, value_enum, default_value_t = crate::pulse::HrEstimator::Harmonic)]
-        hr: crate::pulse::HrEstimator,
-    },
+    Pulse(PulseArgs),
     /// Measure accuracy against time for the decoder's knobs.
-    Bench {
-        /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
-        /// size), `direct-fit` (per-pixel optimisation of one image's maps, no encoder), `video`
-        /// (RGB table vs full spectral decode: error and frames/s) or `pulse` (synthesize → rPPG
-        /// per Fitzpatrick group and recording, with a negative control).
-        #[arg(long)]
-        only: Option<String>,
-        /// Fewer repetitions.
-        #[arg(long)]
-        quick: bool,
-        /// `pulse`: also round-trip each albedo through this trained run's `decompose`.
-        #[arg(long)]
-        checkpoint: Option<PathBuf>,
-        /// Without --only: where bench.csv, bench.json, bench.png and training.png go.
-        #[arg(long, default_value = "runs/bench")]
-        out: PathBuf,
-        #[arg(long)]
-        force: bool,
-    },
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 100)]
+    pub count: usize,
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Scene TOML (fixes light / camera / preset when it says so).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Replace an existing output folder.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Training config TOML (default: the embedded configs/default.toml; on --resume, the run's own).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    #[arg(long, default_value = "runs/default")]
+    pub out: PathBuf,
+    /// Continue a stopped run from its last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    #[arg(long)]
+    pub force: bool,
+    /// Stop after this many epochs (the run can be resumed).
+    #[arg(long)]
+    pub stop_after: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct EvaluateArgs {
+    /// A training run folder.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// A simulated dataset (with truth/).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Use the last checkpoint instead of the best one.
+    #[arg(long)]
+    pub last: bool,
+    /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
+    #[arg(long)]
+    pub refine: Option<usize>,
+    /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
+    #[arg(long)]
+    pub refine_scene: Option<usize>,
+    /// Decode under this scene TOML instead of the run's (e.g. a fixed, calibrated light
+    /// and camera; the encoder's predictions for what it fixes are dropped).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct DecomposeArgs {
+    /// A training run folder.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// An image file, or a folder of them (a simulated dataset's albedo/ is found).
+    #[arg(long)]
+    pub input: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
+    #[arg(long)]
+    pub refine: Option<usize>,
+    /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
+    #[arg(long)]
+    pub refine_scene: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Default: RUN/model.safetensors.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthesizeArgs {
+    /// Output folder (frames/, ppg.csv, mask.png, meta.json).
+    #[arg(long, required_unless_present = "manifest")]
+    pub out: Option<PathBuf>,
+    /// A CSV (`time_s,ppg`, or one column with --ppg-rate) or `synthetic:hr=72[,hrv=0.03,notch=0.4,resp=15,resp_depth=0.1,seed=0]`.
+    #[arg(long, required_unless_present = "manifest")]
+    pub ppg: Option<String>,
+    /// Sample rate of a single-column PPG CSV, Hz.
+    #[arg(long)]
+    pub ppg_rate: Option<f64>,
+    /// A simulated sample, SIM_DIR/ID (maps, light and camera from its ground truth).
+    #[arg(long, conflicts_with_all = ["albedo", "checkpoint"])]
+    pub truth: Option<PathBuf>,
+    /// An albedo image, decomposed with --checkpoint.
+    #[arg(long, requires = "checkpoint")]
+    pub albedo: Option<PathBuf>,
+    #[arg(long, requires = "albedo")]
+    pub checkpoint: Option<PathBuf>,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    #[arg(long, default_value_t = 70.0)]
+    pub seconds: f64,
+    /// Scene TOML: fixed light / camera, and the `[video]` effects (noise, quantisation, intensity, motion).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Resample the maps to this many pixels a side.
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// `depth` (fblood·(1 + d·p̃), p̃ in [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
+    #[arg(long, default_value = "depth")]
+    pub modulation: String,
+    /// The depth d of `--modulation depth`.
+    #[arg(long, default_value_t = crate::video::synthesize::plan::DEFAULT_DEPTH)]
+    pub depth: f64,
+    /// PNG bit depth of the frames.
+    #[arg(long, default_value_t = 8)]
+    pub bits: u8,
+    /// Also write video.npy (float32 T×H×W×3).
+    #[arg(long)]
+    pub npy: bool,
+    /// `auto`/`table`: RGB lookup table; `full`: spectral decode per pixel.
+    #[arg(long, value_enum, default_value_t = crate::video::synthesize::plan::RenderPath::Auto)]
+    pub path: crate::video::synthesize::plan::RenderPath,
+    #[arg(long, default_value_t = 128)]
+    pub table_size: usize,
+    /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
+    #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo"])]
+    pub manifest: Option<PathBuf>,
+    /// With --manifest: run jobs whose index % N == I.
+    #[arg(long, requires = "manifest")]
+    pub shard: Option<String>,
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct PulseArgs {
+    #[arg(long)]
+    pub video: PathBuf,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Skin mask PNG (default: mask.png beside the video, else non-black pixels).
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+    /// Ground-truth PPG CSV (`time_s,ppg`, e.g. a synthesized video's ppg.csv).
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// pos, chrom, green or all.
+    #[arg(long, default_value = "all")]
+    pub method: String,
+    /// Include every 30 s window in the output.
+    #[arg(long)]
+    pub windows: bool,
+    /// Heart rate from the spectrum: `harmonic` (max P(f) + P(2f)) or `peak`.
+    #[arg(long, value_enum, default_value_t = crate::video::pulse::HrEstimator::Harmonic)]
+    pub hr: crate::video::pulse::HrEstimator,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
+    /// size), `direct-fit` (per-pixel optimisation of one image's maps, no encoder), `video`
+    /// (RGB table vs full spectral decode: error and frames/s) or `pulse` (synthesize → rPPG
+    /// per Fitzpatrick group and recording, with a negative control).
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Fewer repetitions.
+    #[arg(long)]
+    pub quick: bool,
+    /// `pulse`: also round-trip each albedo through this trained run's `decompose`.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Without --only: where bench.csv, bench.json, bench.png and training.png go.
+    #[arg(long, default_value = "runs/bench")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -297,6 +324,10 @@ fn is_tty() -> bool {
     std::io::stderr().is_terminal()
 }
 
+fn to_json(v: &impl serde::Serialize) -> Result<serde_json::Value> {
+    serde_json::to_value(v).map_err(|e| Error::Internal(e.to_string()))
+}
+
 fn print_json(v: &serde_json::Value) -> Result<()> {
     println!(
         "{}",
@@ -307,347 +338,288 @@ fn print_json(v: &serde_json::Value) -> Result<()> {
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
+    let backend = cli.backend;
     match cli.command {
-        Command::Inspect { what } => {
-            let v = match what {
-                InspectCmd::Skin {
-                    fmel,
-                    fblood,
-                    preset,
-                    step,
-                } => inspect::skin(fmel, fblood, preset, step)?,
-                InspectCmd::Light { kind, cct, step } => inspect::light(&kind, cct, step)?,
-                InspectCmd::Camera { b, name, step } => {
-                    inspect::camera(&camera_choice(b, name)?, step)?
-                }
-                InspectCmd::Pixel {
-                    fmel,
-                    fblood,
-                    light,
-                    b,
-                    name,
-                    preset,
-                    step,
-                } => inspect::pixel(fmel, fblood, &light, &camera_choice(b, name)?, preset, step)?,
-            };
-            print_json(&v)
-        }
-        Command::Simulate {
-            out,
-            count,
-            size,
-            seed,
-            scene,
-            force,
-        } => {
-            let scene = match scene {
-                Some(p) => crate::scene::Scene::load(&p)?,
-                None => crate::scene::Scene::default(),
-            };
-            let opts = crate::simulate::SimulateOptions {
-                count,
-                size,
-                seed,
-                force,
-                progress: is_tty(),
-            };
-            let truths = crate::simulate::simulate(&out, &scene, &opts)?;
-            eprintln!("wrote {} samples to {}", truths.len(), out.display());
-            Ok(())
-        }
-        Command::Train {
-            config,
-            data,
-            out,
-            resume,
-            force,
-            stop_after,
-        } => {
-            let cfg = match (&config, resume) {
-                (Some(path), _) => crate::train::TrainConfig::load(path)?,
-                (None, true) => {
-                    let path = out.join("config.toml");
-                    if !path.is_file() {
-                        return Err(Error::input(
-                            &out,
-                            "a run folder with config.toml to resume (none there: the run never started; run it with --config, or without --resume)",
-                        ));
-                    }
-                    crate::train::TrainConfig::load(&path)?
-                }
-                (None, false) => crate::train::TrainConfig::embedded_default()?,
-            };
-            let opts = crate::train::TrainOptions {
-                config: cfg,
-                data,
-                out: out.clone(),
-                resume,
-                force,
-                backend: cli.backend,
-                progress: is_tty(),
-                stop_after,
-            };
-            let m = crate::train::train(&opts)?;
-            print_json(
-                &serde_json::json!({ "run": out.display().to_string(), "final_validation": m }),
-            )
-        }
-        Command::Evaluate {
-            checkpoint,
-            data,
-            last,
-            refine,
-            refine_scene,
-            scene,
-        } => {
-            let opts = crate::evaluate::EvalOptions {
-                last,
-                refine,
-                refine_scene,
-                scene: scene
-                    .as_deref()
-                    .map(crate::scene::Scene::load)
-                    .transpose()?,
-            };
-            let m = crate::evaluate::evaluate_run(&checkpoint, &data, &opts, cli.backend)?;
-            print_json(&serde_json::to_value(m).map_err(|e| Error::Internal(e.to_string()))?)
-        }
-        Command::Decompose {
-            checkpoint,
-            input,
-            out,
-            force,
-            refine,
-            refine_scene,
-        } => {
-            let n = crate::decompose::decompose(
-                &checkpoint,
-                &input,
-                &out,
-                force,
-                crate::decompose::RefineOverride {
-                    maps: refine,
-                    scene: refine_scene,
-                },
-                cli.backend,
-                is_tty(),
-            )?;
-            eprintln!("decomposed {n} image(s) into {}", out.display());
-            Ok(())
-        }
-        Command::Export {
-            checkpoint,
-            out,
-            force,
-        } => {
-            let out = out.unwrap_or_else(|| checkpoint.join("model.safetensors"));
-            if out.exists() && !force {
-                return Err(Error::invalid(
-                    "out",
-                    format!(
-                        "a new file: {} exists (use --force to replace it)",
-                        out.display()
-                    ),
+        Command::Inspect { what } => inspect_cmd(what),
+        Command::Simulate(a) => simulate(a),
+        Command::Train(a) => train(a, backend),
+        Command::Evaluate(a) => evaluate(a, backend),
+        Command::Decompose(a) => decompose(a, backend),
+        Command::Export(a) => export(a, backend),
+        Command::Synthesize(a) => synthesize(a, backend),
+        Command::Pulse(a) => pulse(a),
+        Command::Bench(a) => bench(a, backend),
+    }
+}
+
+fn inspect_cmd(what: InspectCmd) -> Result<()> {
+    let v = match what {
+        InspectCmd::Skin {
+            fmel,
+            fblood,
+            preset,
+            step,
+        } => inspect::skin(fmel, fblood, preset, step)?,
+        InspectCmd::Light { kind, cct, step } => inspect::light(&kind, cct, step)?,
+        InspectCmd::Camera { b, name, step } => inspect::camera(&camera_choice(b, name)?, step)?,
+        InspectCmd::Pixel {
+            fmel,
+            fblood,
+            light,
+            b,
+            name,
+            preset,
+            step,
+        } => inspect::pixel(fmel, fblood, &light, &camera_choice(b, name)?, preset, step)?,
+    };
+    print_json(&v)
+}
+
+fn simulate(a: SimulateArgs) -> Result<()> {
+    let scene = match a.scene {
+        Some(p) => Scene::load(&p)?,
+        None => Scene::default(),
+    };
+    let opts = crate::simulate::SimulateOptions {
+        count: a.count,
+        size: a.size,
+        seed: a.seed,
+        force: a.force,
+        progress: is_tty(),
+    };
+    let truths = crate::simulate::simulate(&a.out, &scene, &opts)?;
+    eprintln!("wrote {} samples to {}", truths.len(), a.out.display());
+    Ok(())
+}
+
+/// The config `train` runs: `--config`, the run's own on `--resume`, or the embedded default.
+fn train_config(config: Option<&Path>, out: &Path, resume: bool) -> Result<TrainConfig> {
+    match (config, resume) {
+        (Some(path), _) => TrainConfig::load(path),
+        (None, true) => {
+            let path = out.join("config.toml");
+            if !path.is_file() {
+                return Err(Error::input(
+                    out,
+                    "a run folder with config.toml to resume (none there: the run never started; run it with --config, or without --resume)",
                 ));
             }
-            let paths = crate::train::RunPaths {
-                root: checkpoint.clone(),
-            };
-            let cfg = crate::train::TrainConfig::load(&paths.config())?;
-            let model =
-                crate::train::load_model(&cfg, &paths.best_model(), &cli.backend.device()?)?;
-            crate::export::export(&model, &cfg, &out)?;
-            eprintln!("wrote {}", out.display());
-            Ok(())
+            TrainConfig::load(&path)
         }
-        Command::Synthesize {
-            out,
-            ppg,
-            ppg_rate,
-            truth,
-            albedo,
-            checkpoint,
-            fps,
-            seconds,
-            scene,
-            seed,
-            size,
-            modulation,
-            depth,
-            bits,
-            npy,
-            path,
-            table_size,
-            manifest,
-            shard,
-            force,
-        } => {
-            let jobs = match manifest {
-                Some(m) => {
-                    let (i, n) = match shard {
-                        Some(s) => crate::video::parse_shard(&s)?,
-                        None => (0, 1),
-                    };
-                    crate::video::Manifest::load(&m)?
-                        .into_iter()
-                        .enumerate()
-                        .filter(|(k, _)| k % n == i)
-                        .map(|(_, j)| j)
-                        .collect()
-                }
-                None => {
-                    let modulation = match modulation.as_str() {
-                        "depth" => crate::video::Modulation::Depth { depth },
-                        "ratio" => crate::video::Modulation::Ratio,
-                        "none" => crate::video::Modulation::None,
-                        other => {
-                            return Err(Error::invalid(
-                                "--modulation",
-                                format!("depth, ratio or none, got `{other}`"),
-                            ));
-                        }
-                    };
-                    vec![crate::video::Job {
-                        out: out.ok_or_else(|| Error::invalid("--out", "an output folder"))?,
-                        ppg: ppg.ok_or_else(|| Error::invalid("--ppg", "a PPG source"))?,
-                        ppg_rate,
-                        truth,
-                        albedo,
-                        checkpoint,
-                        scene,
-                        seed: Some(seed),
-                        fps,
-                        seconds,
-                        size,
-                        modulation,
-                        bits,
-                        npy,
-                        path,
-                        table_size,
-                    }]
-                }
-            };
-            for job in &jobs {
-                let r = crate::video::synthesize(job, force, cli.backend, is_tty())?;
-                print_json(&serde_json::to_value(&r).map_err(|e| Error::Internal(e.to_string()))?)?;
-            }
-            Ok(())
+        (None, false) => TrainConfig::embedded_default(),
+    }
+}
+
+fn train(a: TrainArgs, backend: Backend) -> Result<()> {
+    let opts = crate::learn::train::TrainOptions {
+        config: train_config(a.config.as_deref(), &a.out, a.resume)?,
+        data: a.data,
+        out: a.out.clone(),
+        resume: a.resume,
+        force: a.force,
+        backend,
+        progress: is_tty(),
+        stop_after: a.stop_after,
+    };
+    let m = crate::learn::train::train(&opts)?;
+    print_json(&serde_json::json!({ "run": a.out.display().to_string(), "final_validation": m }))
+}
+
+fn evaluate(a: EvaluateArgs, backend: Backend) -> Result<()> {
+    let opts = crate::learn::evaluate::EvalOptions {
+        last: a.last,
+        refine: a.refine,
+        refine_scene: a.refine_scene,
+        scene: a.scene.as_deref().map(Scene::load).transpose()?,
+    };
+    let m = crate::learn::evaluate::evaluate_run(&a.checkpoint, &a.data, &opts, backend)?;
+    print_json(&to_json(&m)?)
+}
+
+fn decompose(a: DecomposeArgs, backend: Backend) -> Result<()> {
+    let n = crate::learn::decompose::decompose(
+        &a.checkpoint,
+        &a.input,
+        &a.out,
+        a.force,
+        crate::learn::decompose::RefineOverride {
+            maps: a.refine,
+            scene: a.refine_scene,
+        },
+        backend,
+        is_tty(),
+    )?;
+    eprintln!("decomposed {n} image(s) into {}", a.out.display());
+    Ok(())
+}
+
+fn export(a: ExportArgs, backend: Backend) -> Result<()> {
+    let out = a
+        .out
+        .unwrap_or_else(|| a.checkpoint.join("model.safetensors"));
+    crate::learn::export::export_run(&a.checkpoint, &out, a.force, &backend.device()?)?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The jobs `synthesize` runs: this shard of `--manifest`, or the one the flags describe.
+fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
+    if let Some(m) = a.manifest {
+        let (i, n) = match a.shard {
+            Some(s) => parse_shard(&s)?,
+            None => (0, 1),
+        };
+        return Ok(Manifest::load(&m)?
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| k % n == i)
+            .map(|(_, j)| j)
+            .collect());
+    }
+    let modulation = match a.modulation.as_str() {
+        "depth" => Modulation::Depth { depth: a.depth },
+        "ratio" => Modulation::Ratio,
+        "none" => Modulation::None,
+        other => {
+            return Err(Error::invalid(
+                "--modulation",
+                format!("depth, ratio or none, got `{other}`"),
+            ));
         }
-        Command::Pulse {
-            video,
-            fps,
-            mask,
-            gt,
-            method,
-            windows,
-            hr,
-        } => {
-            let methods: Vec<crate::pulse::Method> = match method.as_str() {
-                "all" => crate::pulse::METHODS.to_vec(),
-                "pos" => vec![crate::pulse::Method::Pos],
-                "chrom" => vec![crate::pulse::Method::Chrom],
-                "green" => vec![crate::pulse::Method::Green],
-                other => {
-                    return Err(Error::invalid(
-                        "--method",
-                        format!("pos, chrom, green or all, got `{other}`"),
-                    ));
-                }
-            };
-            if !(fps.is_finite() && fps > 0.0) {
-                return Err(Error::invalid(
-                    "--fps",
-                    format!("a positive frame rate, got {fps}"),
-                ));
-            }
-            let rgb = crate::video::mean_rgb(&video, mask.as_deref())?;
-            let gt = match &gt {
-                Some(p) => Some(
-                    crate::ppg::PpgSource::Csv {
-                        path: p.clone(),
-                        rate_hz: None,
-                    }
-                    .at_rate(fps, rgb.len())?,
-                ),
-                None => None,
-            };
-            let mut results = Vec::new();
-            for m in methods {
-                let mut r = crate::pulse::analyse(&rgb, fps, m, gt.as_deref(), hr)?;
-                if !windows {
-                    r.windows.clear();
-                }
-                results.push(r);
-            }
-            print_json(&serde_json::json!({
-                "video": video.display().to_string(), "frames": rgb.len(), "fps": fps,
-                "band_hz": crate::pulse::BAND_HZ, "hr_window_s": crate::pulse::HR_WINDOW_S, "hr_stride_s": crate::pulse::HR_STRIDE_S,
-                "snr": "de Haan & Jeanne 2013 as in rPPG-Toolbox: power within ±0.1 Hz of the ground-truth HR and its 2nd harmonic over the rest of 0.6–3.3 Hz, dB",
-                "methods": results, "versions": crate::io::versions(),
-            }))
+    };
+    Ok(vec![Job {
+        out: a
+            .out
+            .ok_or_else(|| Error::invalid("--out", "an output folder"))?,
+        ppg: a
+            .ppg
+            .ok_or_else(|| Error::invalid("--ppg", "a PPG source"))?,
+        ppg_rate: a.ppg_rate,
+        truth: a.truth,
+        albedo: a.albedo,
+        checkpoint: a.checkpoint,
+        scene: a.scene,
+        seed: Some(a.seed),
+        fps: a.fps,
+        seconds: a.seconds,
+        size: a.size,
+        modulation,
+        bits: a.bits,
+        npy: a.npy,
+        path: a.path,
+        table_size: a.table_size,
+    }])
+}
+
+fn synthesize(a: SynthesizeArgs, backend: Backend) -> Result<()> {
+    let force = a.force;
+    for job in &synthesize_jobs(a)? {
+        let r = crate::video::synthesize::synthesize(job, force, backend, is_tty())?;
+        print_json(&to_json(&r)?)?;
+    }
+    Ok(())
+}
+
+fn pulse(a: PulseArgs) -> Result<()> {
+    use crate::video::pulse::{self, Method};
+    let methods: Vec<Method> = match a.method.as_str() {
+        "all" => pulse::METHODS.to_vec(),
+        "pos" => vec![Method::Pos],
+        "chrom" => vec![Method::Chrom],
+        "green" => vec![Method::Green],
+        other => {
+            return Err(Error::invalid(
+                "--method",
+                format!("pos, chrom, green or all, got `{other}`"),
+            ));
         }
-        Command::Bench {
-            only,
-            quick,
-            checkpoint,
-            out,
-            force,
-        } => match only.as_deref().unwrap_or("all") {
-            "all" => {
-                let s = crate::bench_all::run(quick, &out, force)?;
-                print!("{}", crate::bench_all::markdown(&s));
-                eprintln!(
-                    "wrote bench.csv, bench.json, bench.png, training.png to {}",
-                    out.display()
-                );
-                Ok(())
+    };
+    let fps = a.fps;
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(Error::invalid(
+            "--fps",
+            format!("a positive frame rate, got {fps}"),
+        ));
+    }
+    let rgb = crate::video::trace::mean_rgb(&a.video, a.mask.as_deref())?;
+    let gt = match &a.gt {
+        Some(p) => Some(
+            crate::video::ppg::PpgSource::Csv {
+                path: p.clone(),
+                rate_hz: None,
             }
-            "video" => {
-                let (by_size, by_table) = crate::bench_video::video_speed(quick)?;
-                print!(
-                    "{}\n{}",
-                    crate::bench_video::speed_markdown(&by_size),
-                    crate::bench_video::speed_markdown(&by_table)
-                );
-                Ok(())
+            .at_rate(fps, rgb.len())?,
+        ),
+        None => None,
+    };
+    let mut results = Vec::new();
+    for m in methods {
+        let mut r = pulse::analyse(&rgb, fps, m, gt.as_deref(), a.hr)?;
+        if !a.windows {
+            r.windows.clear();
+        }
+        results.push(r);
+    }
+    print_json(&serde_json::json!({
+        "video": a.video.display().to_string(), "frames": rgb.len(), "fps": fps,
+        "band_hz": pulse::BAND_HZ, "hr_window_s": pulse::HR_WINDOW_S, "hr_stride_s": pulse::HR_STRIDE_S,
+        "snr": "de Haan & Jeanne 2013 as in rPPG-Toolbox: power within ±0.1 Hz of the ground-truth HR and its 2nd harmonic over the rest of 0.6–3.3 Hz, dB",
+        "methods": results, "versions": crate::io::versions(),
+    }))
+}
+
+fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
+    use crate::bench::{all, decoder, video};
+    let quick = a.quick;
+    match a.only.as_deref().unwrap_or("all") {
+        "all" => {
+            let s = all::run(quick, &a.out, a.force)?;
+            print!("{}", all::markdown(&s));
+            eprintln!(
+                "wrote bench.csv, bench.json, bench.png, training.png to {}",
+                a.out.display()
+            );
+        }
+        "video" => {
+            let (by_size, by_table) = video::video_speed(quick)?;
+            print!(
+                "{}\n{}",
+                video::speed_markdown(&by_size),
+                video::speed_markdown(&by_table)
+            );
+        }
+        "pulse" => {
+            let rows = video::pulse_round_trip(quick, a.checkpoint.as_deref())?;
+            print!("{}", video::pulse_markdown(&rows));
+        }
+        "lut" => {
+            let rows = decoder::lut_vs_analytic(backend, quick)?;
+            print!("{}", decoder::lut_table_markdown(&rows));
+        }
+        "encoder-step" => {
+            let rows = decoder::encoder_steps(backend, quick)?;
+            print!("{}", decoder::steps_table_markdown(&rows));
+        }
+        "train" => {
+            let rows = decoder::train_steps(backend, quick)?;
+            print!("{}", decoder::steps_table_markdown(&rows));
+        }
+        "direct-fit" => {
+            println!(
+                "| step | SSE (one 64² image) | fmel r | fblood r | fblood MAE |\n|---|---|---|---|---|"
+            );
+            for (it, sse, rm, rb, mae) in decoder::direct_fit(if quick { 300 } else { 600 })? {
+                println!("| {it} | {sse:.2e} | {rm:.4} | {rb:.4} | {mae:.5} |");
             }
-            "pulse" => {
-                let rows = crate::bench_video::pulse_round_trip(quick, checkpoint.as_deref())?;
-                print!("{}", crate::bench_video::pulse_markdown(&rows));
-                Ok(())
-            }
-            "lut" => {
-                let rows = crate::bench::lut_vs_analytic(cli.backend, quick)?;
-                print!("{}", crate::bench::lut_table_markdown(&rows));
-                Ok(())
-            }
-            "encoder-step" => {
-                let rows = crate::bench::encoder_steps(cli.backend, quick)?;
-                print!("{}", crate::bench::steps_table_markdown(&rows));
-                Ok(())
-            }
-            "train" => {
-                let rows = crate::bench::train_steps(cli.backend, quick)?;
-                print!("{}", crate::bench::steps_table_markdown(&rows));
-                Ok(())
-            }
-            "direct-fit" => {
-                println!(
-                    "| step | SSE (one 64² image) | fmel r | fblood r | fblood MAE |\n|---|---|---|---|---|"
-                );
-                for (it, sse, rm, rb, mae) in
-                    crate::bench::direct_fit(if quick { 300 } else { 600 })?
-                {
-                    println!("| {it} | {sse:.2e} | {rm:.4} | {rb:.4} | {mae:.5} |");
-                }
-                Ok(())
-            }
-            other => Err(Error::invalid(
+        }
+        other => {
+            return Err(Error::invalid(
                 "only",
                 format!(
                     "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video` or `pulse`, got `{other}`"
                 ),
-            )),
-        },
+            ));
+        }
     }
+    Ok(())
 }

@@ -1,28 +1,34 @@
 //! biofacenet: biophysical face appearance (BioFaceNet decomposition, PPG-driven synthesis).
+//!
+//! The modules follow the data, and imports run downhill only (a module may use those above
+//! it in this list, never those below; `tests/layout.rs` checks it):
+//!
+//! - `error`, `io`, `progress`, `backend`: plumbing every stage may use.
+//! - `spectra`: the spectral tables, grids and resampling.
+//! - `physics`: the f64 scalar references (skin, light, camera, image formation).
+//! - `scene`, `decoder`: which stages run; the tensor decoder built from a scene.
+//! - `simulate`: synthetic albedos with exact ground truth (the physics, rendered finer).
+//! - `inspect`: the physics, one piece at a time, as JSON.
+//! - `learn`: the encoder, its data, training, refinement, evaluation, decompose, export.
+//! - `video`: PPG waveforms, `synthesize` (plan, sources, colour, effects, output), rPPG.
+//! - `bench`: every measurement of accuracy against time (may use everything).
+//! - `cli`: parse → call the library → map errors to exit codes.
 
-pub mod error;
-pub mod physics;
-pub mod spectra;
-
-pub use error::{Error, Result};
 pub mod backend;
-pub mod bench;
-pub mod bench_all;
-pub mod bench_video;
-pub mod cli;
-pub mod data;
-pub mod decoder;
-pub mod decompose;
-pub mod evaluate;
-pub mod export;
-pub mod inspect;
+pub mod error;
 pub mod io;
-pub mod model;
-pub mod ppg;
 pub mod progress;
-pub mod pulse;
-pub mod refine;
+
+pub mod decoder;
+pub mod inspect;
+pub mod physics;
 pub mod scene;
 pub mod simulate;
-pub mod train;
+pub mod spectra;
+
+pub mod bench;
+pub mod cli;
+pub mod learn;
 pub mod video;
+
+pub use error::{Error, Result};

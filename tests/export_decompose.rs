@@ -168,9 +168,10 @@ fn decompose_writes_maps_previews_recon_and_params() {
 #[test]
 fn paper_size_model_loss_goes_down() {
     use biofacenet::decoder::{Decoder, to_vec};
-    use biofacenet::model::ModelConfig;
+    use biofacenet::learn::config::OptimConfig;
+    use biofacenet::learn::loss::loss;
+    use biofacenet::learn::model::ModelConfig;
     use biofacenet::scene::Scene;
-    use biofacenet::train::{OptimConfig, loss};
     use burn::optim::{AdamConfig, GradientsParams};
     use burn::tensor::Device;
 
@@ -179,7 +180,7 @@ fn paper_size_model_loss_goes_down() {
     let scene = Scene::default();
     let sim = biofacenet::simulate::Simulator::new(32, &scene).unwrap();
     let samples = (0..4).map(|i| sim.sample(2, i).unwrap()).collect();
-    let data = biofacenet::data::Dataset::from_samples(samples, 32, Default::default());
+    let data = biofacenet::learn::data::Dataset::from_samples(samples, 32, Default::default());
     let mut model = ModelConfig::paper().init(&scene, &device);
     let decoder = Decoder::new(&scene, &device).unwrap();
     let mut optim = AdamConfig::new().init();

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use assert_cmd::Command;
-use biofacenet::data::{Dataset, Transfer};
+use biofacenet::learn::data::{Dataset, Transfer};
 use biofacenet::scene::Scene;
 use biofacenet::simulate::{SimulateOptions, simulate};
 
@@ -437,7 +437,7 @@ fn shipped_configs_parse() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("configs")
             .join(name);
-        biofacenet::train::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        biofacenet::learn::config::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
     }
     let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenes");
     let mut n = 0;

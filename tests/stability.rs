@@ -4,9 +4,10 @@
 //! (with every loss term), and the refinement of the maps, light and camera on them.
 
 use biofacenet::decoder::{Decoder, DecoderInput, to_vec};
-use biofacenet::model::ModelConfig;
+use biofacenet::learn::config::OptimConfig;
+use biofacenet::learn::loss::loss;
+use biofacenet::learn::model::ModelConfig;
 use biofacenet::scene::{Reflectance, Scene, SceneKind};
-use biofacenet::train::{OptimConfig, loss};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -165,24 +166,24 @@ fn one_step(x: Tensor<4>, mask: Tensor<4>) {
     let l = loss(&OptimConfig::default(), &out, x.clone(), mask.clone());
     assert!(to_vec(l.total.clone())[0].is_finite());
     // The Gauss–Newton map term stays finite on the same batch (black, white, one pixel).
-    let gn =
-        biofacenet::train::gauss_newton_term(&dec, &enc, &out, x.clone(), mask.clone()).unwrap();
+    let gn = biofacenet::learn::loss::gauss_newton_term(&dec, &enc, &out, x.clone(), mask.clone())
+        .unwrap();
     assert!(to_vec(gn.clone())[0].is_finite());
     // The simulated-truth terms, at truths on the table's edges.
     let [n, _, h, w] = x.dims();
     let edge = Tensor::<3>::ones([n, h, w], &d);
     let truth = (edge.clone(), edge.zeros_like().add_scalar(0.01));
-    let tt = biofacenet::train::truth_term(&enc.decoder_input(), truth, mask.clone());
+    let tt = biofacenet::learn::loss::truth_term(&enc.decoder_input(), truth, mask.clone());
     assert!(to_vec(tt.clone())[0].is_finite());
     let mut weights = vec![0f32; n * 14];
     weights.iter_mut().step_by(14).for_each(|v| *v = 1.0);
-    let params = biofacenet::data::ParamTruth {
+    let params = biofacenet::learn::data::ParamTruth {
         light_weights: Tensor::from_data(burn::tensor::TensorData::new(weights, [n, 14]), &d),
         cct_k: Tensor::<2>::ones([n, 1], &d).mul_scalar(25000.0),
         camera_b: Tensor::<2>::ones([n, 2], &d).mul_scalar(-2.0),
         has_b: Tensor::<2>::ones([n, 1], &d),
     };
-    let pt = biofacenet::train::param_truth_term(&enc, &out, &params).unwrap();
+    let pt = biofacenet::learn::loss::param_truth_term(&enc, &out, &params).unwrap();
     assert!(to_vec(pt.clone())[0].is_finite());
     let total = l.total + gn.mul_scalar(1e-3) + tt + pt;
     let grads = GradientsParams::from_grads(total.backward(), &model);

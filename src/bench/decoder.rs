@@ -146,12 +146,12 @@ fn timed_steps<S>(
     backend: Backend,
     quick: bool,
     mut prepare: impl FnMut(&burn::tensor::Device) -> Result<S>,
-    loss: impl Fn(&crate::model::UNet, &S) -> Result<Tensor<1>>,
+    loss: impl Fn(&crate::learn::model::UNet, &S) -> Result<Tensor<1>>,
 ) -> Result<Vec<StepRow>> {
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
 
-    use crate::model::ModelConfig;
+    use crate::learn::model::ModelConfig;
 
     let steps = if quick { 3 } else { 6 };
     let scene = Scene::default();
@@ -194,14 +194,15 @@ fn timed_steps<S>(
 /// Median step time of the default and the paper-size encoder on a fixed simulated batch,
 /// through the decoder with the paper's loss.
 pub fn train_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
-    use crate::train::{OptimConfig, loss};
+    use crate::learn::config::OptimConfig;
+    use crate::learn::loss::loss;
 
     let scene = Scene::default();
     let sim = crate::simulate::Simulator::new(STEP_SIZE, &scene)?;
     let samples = (0..STEP_BATCH)
         .map(|i| sim.sample(7, i))
         .collect::<Result<Vec<_>>>()?;
-    let data = crate::data::Dataset::from_samples(samples, STEP_SIZE, Default::default());
+    let data = crate::learn::data::Dataset::from_samples(samples, STEP_SIZE, Default::default());
     let ocfg = OptimConfig::default();
     let idx: Vec<usize> = (0..STEP_BATCH).collect();
     timed_steps(
@@ -268,7 +269,7 @@ pub fn steps_table_markdown(rows: &[StepRow]) -> String {
 /// encoder learns the inverse. Returns (step, SSE, fmel r, fblood r, fblood MAE) every 100 steps.
 pub fn direct_fit(steps: usize) -> Result<Vec<(usize, f64, f64, f64, f64)>> {
     use crate::decoder::DecoderInput;
-    use crate::train::Agreement;
+    use crate::learn::evaluate::Agreement;
 
     let scene = Scene::from_toml(
         "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n",
@@ -276,8 +277,11 @@ pub fn direct_fit(steps: usize) -> Result<Vec<(usize, f64, f64, f64, f64)>> {
     )?;
     let size = 64;
     let sim = crate::simulate::Simulator::new(size, &scene)?;
-    let data =
-        crate::data::Dataset::from_samples(vec![sim.sample(42, 1)?], size, Default::default());
+    let data = crate::learn::data::Dataset::from_samples(
+        vec![sim.sample(42, 1)?],
+        size,
+        Default::default(),
+    );
     let item = &data.items[0];
     let truth = item
         .truth

@@ -7,13 +7,14 @@ use burn::module::Module;
 use serde_json::json;
 
 use crate::backend::Backend;
-use crate::data::{dataset_images, load_albedo_and_mask};
 use crate::decoder::{Decoder, to_vec};
 use crate::error::{Error, Result};
 use crate::io::{StagedDir, write_atomic, write_json};
+use crate::learn::checkpoint::{RunPaths, load_model};
+use crate::learn::config::TrainConfig;
+use crate::learn::data::{dataset_images, load_albedo_and_mask};
 use crate::physics::skin::{FBLOOD_MAX, FMEL_MAX};
 use crate::simulate::{ILLUMINANT_NAMES, encode_npy, encode_png16};
-use crate::train::{RunPaths, TrainConfig, load_model};
 
 /// A false-colour preview of a map over [0, max] (viridis), 8-bit RGB PNG; masked pixels black.
 pub fn preview_png(map: &[f32], mask: &[f32], size: usize, max: f64) -> Result<Vec<u8>> {
@@ -49,11 +50,11 @@ pub struct Decomposed {
 pub struct Decomposer {
     run: PathBuf,
     pub cfg: TrainConfig,
-    model: crate::model::UNet,
+    model: crate::learn::model::UNet,
     decoder: Decoder,
     device: burn::tensor::Device,
     /// Refinement steps (the run's `model.refine_steps` / `refine_scene_steps` unless changed).
-    pub refine: crate::refine::Steps,
+    pub refine: crate::learn::refine::Steps,
 }
 
 /// Command-line overrides of a run's refinement steps.
@@ -74,7 +75,7 @@ impl Decomposer {
         let decoder = Decoder::new(&cfg.scene, &device)?;
         Ok(Self {
             run: run.to_path_buf(),
-            refine: crate::refine::Steps {
+            refine: crate::learn::refine::Steps {
                 scene: cfg.model.refine_scene_steps,
                 maps: cfg.model.refine_steps,
             },
@@ -96,20 +97,21 @@ impl Decomposer {
         let size = cfg.data.size;
         let n = size * size;
         let (rgb, mask) = load_albedo_and_mask(file, mask_dir, size, cfg.data.transfer)?;
-        let item = crate::data::Item {
+        let item = crate::learn::data::Item {
             id: id.clone(),
             rgb,
             mask: mask.clone(),
             truth: None,
         };
-        let data = crate::data::Dataset {
+        let data = crate::learn::data::Dataset {
             size,
             items: vec![item],
         };
         let (x, mask_t) = data.batch(&[0], &self.device);
         let enc = self.model.forward(x.clone());
         let input = enc.decoder_input();
-        let (input, dec) = crate::refine::refine_all(decoder, input, x, mask_t, self.refine)?;
+        let (input, dec) =
+            crate::learn::refine::refine_all(decoder, input, x, mask_t, self.refine)?;
         let light_logits = input.light_logits.clone();
         let camera_logits = input.camera_logits.clone();
         let masked = |v: Vec<f32>| {

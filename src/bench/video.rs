@@ -7,10 +7,13 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::pulse::{HrEstimator, METHODS, Method};
 use crate::scene::{Scene, VideoEffects};
 use crate::simulate::{FITZPATRICK_NAMES, Simulator, fitzpatrick_group};
-use crate::video::{Job, Modulation, Plan, RenderPath, RgbTable, Source, Spectral};
+use crate::video::pulse::{HrEstimator, METHODS, Method};
+use crate::video::synthesize::colour::{RgbTable, Spectral};
+use crate::video::synthesize::effects::Plan;
+use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
+use crate::video::synthesize::sources::Source;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct SpeedRow {
@@ -63,7 +66,7 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
             .collect();
         let plan = Plan::new(&source, &scale, 30.0, &effects, 0);
         let t0 = Instant::now();
-        let (m, b) = crate::video::map_ranges(&source, &scale);
+        let (m, b) = crate::video::synthesize::colour::map_ranges(&source, &scale);
         let table = RgbTable::build(&spectral, 128, m, b)?;
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
         let look = |m: f64, b: f64| table.rgb(m, b);
@@ -175,20 +178,20 @@ fn run_job(
     scene_name: &str,
     rows: &mut Vec<PulseRow>,
 ) -> Result<()> {
-    crate::video::synthesize(job, true, crate::backend::Backend::Flex, false)?;
-    let rgb = crate::video::mean_rgb(&job.out, None)?;
-    let gt = crate::ppg::PpgSource::Csv {
+    crate::video::synthesize::synthesize(job, true, crate::backend::Backend::Flex, false)?;
+    let rgb = crate::video::trace::mean_rgb(&job.out, None)?;
+    let gt = crate::video::ppg::PpgSource::Csv {
         path: job.out.join("ppg.csv"),
         rate_hz: None,
     }
     .at_rate(job.fps, rgb.len())?;
-    let gt_bp = crate::pulse::bandpass(&gt, job.fps)?;
+    let gt_bp = crate::video::pulse::bandpass(&gt, job.fps)?;
     let ppg_name = Path::new(&job.ppg)
         .file_stem()
         .map(|s| s.to_string_lossy().to_string())
         .unwrap_or_else(|| job.ppg.clone());
     for m in METHODS {
-        let r = crate::pulse::analyse(&rgb, job.fps, m, Some(&gt), HrEstimator::Harmonic)?;
+        let r = crate::video::pulse::analyse(&rgb, job.fps, m, Some(&gt), HrEstimator::Harmonic)?;
         let met = r
             .metrics
             .ok_or_else(|| Error::Internal("metrics with a ground truth".into()))?;
@@ -204,7 +207,7 @@ fn run_job(
             waveform_r: met.waveform_pearson_r,
             snr_db: met.snr_db_mean,
             clip_hr_bpm: r.clip_hr_bpm,
-            gt_clip_hr_bpm: crate::pulse::heart_rate(&gt_bp, job.fps),
+            gt_clip_hr_bpm: crate::video::pulse::heart_rate(&gt_bp, job.fps),
         });
     }
     std::fs::remove_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
@@ -262,7 +265,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         table_size: 128,
     };
     let depth = Modulation::Depth {
-        depth: crate::video::DEFAULT_DEPTH,
+        depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
     };
     for (i, t) in truths.iter().enumerate() {
         for scene in scenes {

@@ -14,11 +14,13 @@
 use std::path::Path;
 
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
+use burn::tensor::Device;
 
 use crate::error::{Error, Result};
 use crate::io::write_atomic;
-use crate::model::UNet;
-use crate::train::TrainConfig;
+use crate::learn::checkpoint::{RunPaths, load_model};
+use crate::learn::config::TrainConfig;
+use crate::learn::model::UNet;
 
 /// safetensors bytes of `model`, with the config as metadata.
 pub fn safetensors_bytes(model: &UNet, cfg: &TrainConfig) -> Result<Vec<u8>> {
@@ -41,4 +43,23 @@ pub fn safetensors_bytes(model: &UNet, cfg: &TrainConfig) -> Result<Vec<u8>> {
 /// Write the export atomically.
 pub fn export(model: &UNet, cfg: &TrainConfig, path: &Path) -> Result<()> {
     write_atomic(path, &safetensors_bytes(model, cfg)?)
+}
+
+/// `biofacenet export`: a run's best model to `out` (refused if it exists, unless `force`).
+pub fn export_run(run: &Path, out: &Path, force: bool, device: &Device) -> Result<()> {
+    if out.exists() && !force {
+        return Err(Error::invalid(
+            "out",
+            format!(
+                "a new file: {} exists (use --force to replace it)",
+                out.display()
+            ),
+        ));
+    }
+    let paths = RunPaths {
+        root: run.to_path_buf(),
+    };
+    let cfg = TrainConfig::load(&paths.config())?;
+    let model = load_model(&cfg, &paths.best_model(), device)?;
+    export(&model, &cfg, out)
 }

@@ -37,7 +37,7 @@ pub struct ModelConfig {
     /// `metrics.csv` scores the encoder alone.
     pub refine_steps: usize,
     /// Joint refinement steps of the maps *and* each image's light and camera logits, run
-    /// before `refine_steps` (`refine::refine_scene`; 0: the light and camera as predicted).
+    /// before `refine_steps` (`learn::refine::scene::refine_scene`; 0: the light and camera as predicted).
     pub refine_scene_steps: usize,
 }
 

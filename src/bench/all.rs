@@ -12,7 +12,7 @@ use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
 use serde::Serialize;
 
 use crate::backend::Backend;
-use crate::bench::{halton, median};
+use crate::bench::decoder::{halton, median};
 use crate::decoder::{Decoder, DecoderInput, to_vec};
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant};
@@ -53,7 +53,7 @@ pub struct Summary {
     pub knobs: Vec<KnobRow>,
     pub pareto: Vec<String>,
     pub training: Vec<TrainPoint>,
-    pub synthesis: Vec<crate::bench_video::SpeedRow>,
+    pub synthesis: Vec<crate::bench::video::SpeedRow>,
     pub defaults: serde_json::Value,
     pub versions: serde_json::Value,
 }
@@ -245,13 +245,15 @@ fn scalar_variant(r: &Reference, step: u32) -> Result<KnobRow> {
 /// Validation loss against wall time for a model size, training on simulated albedos.
 fn training_curve(
     name: &str,
-    model: crate::model::ModelConfig,
+    model: crate::learn::model::ModelConfig,
     quick: bool,
 ) -> Result<Vec<TrainPoint>> {
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
 
-    use crate::train::{OptimConfig, loss};
+    use crate::learn::config::OptimConfig;
+
+    use crate::learn::loss::loss;
     let (size, n_train, n_val, batch) = if quick {
         (32, 48, 16, 8)
     } else {
@@ -269,7 +271,7 @@ fn training_curve(
     let samples = (0..n_train + n_val)
         .map(|i| sim.sample(99, i))
         .collect::<Result<Vec<_>>>()?;
-    let data = crate::data::Dataset::from_samples(samples, size, Default::default());
+    let data = crate::learn::data::Dataset::from_samples(samples, size, Default::default());
     let device = Backend::Flex.autodiff_device()?;
     device.seed(3);
     let plain = Backend::Flex.device()?;
@@ -281,7 +283,7 @@ fn training_curve(
     let val_idx: Vec<usize> = (n_train..n_train + n_val).collect();
     let mut out = Vec::new();
     let mut train_time = 0.0;
-    let val = |m: &crate::model::UNet| -> Result<f64> {
+    let val = |m: &crate::learn::model::UNet| -> Result<f64> {
         let mv = m.valid();
         let (x, mask) = data.batch(&val_idx, &plain);
         let d = val_dec.forward(mv.forward(x.clone()).decoder_input())?;
@@ -370,13 +372,17 @@ pub fn run(quick: bool, out: &Path, force: bool) -> Result<Summary> {
         }
     }
     let front = pareto(&knobs);
-    let mut training = training_curve("default", crate::model::ModelConfig::default(), quick)?;
+    let mut training = training_curve(
+        "default",
+        crate::learn::model::ModelConfig::default(),
+        quick,
+    )?;
     training.extend(training_curve(
         "paper",
-        crate::model::ModelConfig::paper(),
+        crate::learn::model::ModelConfig::paper(),
         quick,
     )?);
-    let (synthesis, _) = crate::bench_video::video_speed(true)?;
+    let (synthesis, _) = crate::bench::video::video_speed(true)?;
     let summary = Summary {
         points,
         light: LIGHT.into(),
@@ -411,7 +417,7 @@ pub fn run(quick: bool, out: &Path, force: bool) -> Result<Summary> {
     Ok(summary)
 }
 
-const FONT: &[u8] = include_bytes!("../data/fonts/DejaVuSans.ttf");
+const FONT: &[u8] = include_bytes!("../../data/fonts/DejaVuSans.ttf");
 
 fn register_font() {
     use std::sync::Once;
@@ -606,6 +612,6 @@ pub fn markdown(s: &Summary) -> String {
         );
     }
     out += "\n";
-    out += &crate::bench_video::speed_markdown(&s.synthesis);
+    out += &crate::bench::video::speed_markdown(&s.synthesis);
     out
 }

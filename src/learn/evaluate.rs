@@ -1,0 +1,436 @@
+//! Scoring a model: the validation pass that `train` runs every epoch and `biofacenet
+//! evaluate` runs on a whole simulated set (reconstruction PSNR, and against the ground truth
+//! where the data has it: map MAE and Pearson r across and within images, per Fitzpatrick
+//! group, CCT and camera-b errors).
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+use serde::Serialize;
+
+use crate::backend::Backend;
+use crate::decoder::{Decoder, DecoderInput, to_vec};
+use crate::error::{Error, Result};
+use crate::learn::checkpoint::{RunPaths, load_model};
+use crate::learn::config::{OptimConfig, TrainConfig};
+use crate::learn::data::{Dataset, Item, ItemTruth};
+use crate::learn::loss::{loss, truth_term};
+use crate::learn::model::UNet;
+use crate::learn::refine::{Steps, refine_all};
+use crate::simulate::fitzpatrick_group;
+
+/// Streaming Pearson correlation and mean absolute error.
+#[derive(Debug, Clone, Default)]
+pub struct Agreement {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    syy: f64,
+    sxy: f64,
+    sae: f64,
+}
+
+impl Agreement {
+    pub fn add(&mut self, pred: f64, truth: f64) {
+        self.n += 1.0;
+        self.sx += pred;
+        self.sy += truth;
+        self.sxx += pred * pred;
+        self.syy += truth * truth;
+        self.sxy += pred * truth;
+        self.sae += (pred - truth).abs();
+    }
+
+    pub fn mae(&self) -> f64 {
+        self.sae / self.n
+    }
+
+    pub fn pearson(&self) -> f64 {
+        let cov = self.sxy - self.sx * self.sy / self.n;
+        let vx = self.sxx - self.sx * self.sx / self.n;
+        let vy = self.syy - self.sy * self.sy / self.n;
+        cov / (vx * vy).sqrt()
+    }
+
+    pub fn count(&self) -> usize {
+        self.n as usize
+    }
+}
+
+/// Validation metrics (with ground truth where the data has it).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Metrics {
+    pub loss: f64,
+    pub appearance: f64,
+    /// Reconstruction PSNR in linear RGB over masked pixels (peak 1).
+    pub psnr_db: f64,
+    pub fmel_mae: Option<f64>,
+    pub fmel_r: Option<f64>,
+    pub fblood_mae: Option<f64>,
+    pub fblood_r: Option<f64>,
+    /// Pearson r after removing each image's own mean (the spatial pattern alone).
+    pub fmel_r_within: Option<f64>,
+    pub fblood_r_within: Option<f64>,
+    /// |CCT error| (K) over images whose dominant true illuminant is daylight.
+    pub cct_mae_k: Option<f64>,
+    /// Mean |b error| over images rendered with the PCA camera.
+    pub camera_b_mae: Option<f64>,
+    /// Per Fitzpatrick group: (group, fmel MAE, fmel r, fblood MAE, fblood r, pixels).
+    pub groups: Vec<(String, f64, f64, f64, f64, usize)>,
+    /// Over the images rendered with the PCA camera (a scene predicting light and camera):
+    /// the reconstruction PSNR, and the PSNR of decoding their *true* maps, light and camera
+    /// (what the decoder makes of the truth; the render used a finer spectral grid).
+    pub pca_psnr_db: Option<f64>,
+    pub truth_psnr_db: Option<f64>,
+}
+
+/// The true maps, light and camera of `chunk` as decoder input, and which images have them
+/// (rendered with the PCA camera); `None` unless the scene predicts both light and camera.
+fn truth_input(
+    decoder: &Decoder,
+    data: &Dataset,
+    chunk: &[usize],
+    device: &Device,
+) -> Option<(DecoderInput, Vec<bool>)> {
+    use crate::physics::light::{CCT_MIN_K, CCT_SPAN_K, N_ILLUMINANTS, N_LIGHT_PARAMS};
+    use crate::physics::skin::U_MIN;
+    use burn::tensor::TensorData;
+    let scene = &decoder.scene;
+    if scene.light.mode != crate::scene::Mode::Predicted
+        || scene.camera.mode != crate::scene::Mode::Predicted
+    {
+        return None;
+    }
+    let (um, ub) = data.truth_batch(chunk, device)?;
+    let n = chunk.len();
+    use crate::decoder::logit;
+    let (mut light, mut camera, mut has) = (
+        vec![0f32; n * N_LIGHT_PARAMS],
+        vec![0f32; n * 2],
+        vec![false; n],
+    );
+    for (j, &i) in chunk.iter().enumerate() {
+        let t = &data.items[i].truth.as_ref()?.meta;
+        for (k, w) in t.light_weights.iter().enumerate().take(N_ILLUMINANTS) {
+            light[j * N_LIGHT_PARAMS + k] = w.max(1e-30).ln() as f32;
+        }
+        light[j * N_LIGHT_PARAMS + N_ILLUMINANTS] = logit((t.cct_k - CCT_MIN_K) / CCT_SPAN_K);
+        if let Some(b) = t.camera_b {
+            has[j] = true;
+            for k in 0..2 {
+                camera[j * 2 + k] = logit((b[k] + 3.0) / 6.0);
+            }
+        }
+    }
+    Some((
+        DecoderInput {
+            u_mel: um.clamp_min(U_MIN),
+            u_blood: ub.clamp_min(U_MIN),
+            light_logits: Some(Tensor::from_data(
+                TensorData::new(light, [n, N_LIGHT_PARAMS]),
+                device,
+            )),
+            camera_logits: Some(Tensor::from_data(TensorData::new(camera, [n, 2]), device)),
+            shading: None,
+            specular: None,
+        },
+        has,
+    ))
+}
+
+/// The running sums of one evaluation, in the order the images come.
+struct Scores {
+    loss_sum: f64,
+    app_sum: f64,
+    /// Reconstruction squared error and count, all images.
+    sq: f64,
+    count: f64,
+    /// PCA-camera images: the fit's and the decoded truth's squared error, and their count.
+    pca_sq: f64,
+    truth_sq: f64,
+    pca_count: f64,
+    cct_err: f64,
+    cct_n: f64,
+    b_err: f64,
+    b_n: f64,
+    fmel: Agreement,
+    fblood: Agreement,
+    fmel_w: Agreement,
+    fblood_w: Agreement,
+    /// Per Fitzpatrick group: (group, fmel, fblood).
+    groups: Vec<(String, Agreement, Agreement)>,
+}
+
+/// One batch's decoded values, flattened: the reconstruction, the input, the maps, CCT and b.
+struct BatchValues {
+    pred: Vec<f32>,
+    xs: Vec<f32>,
+    pm: Vec<f32>,
+    pb: Vec<f32>,
+    cct: Option<Vec<f32>>,
+    b: Option<Vec<f32>>,
+}
+
+impl Scores {
+    fn new() -> Self {
+        Self {
+            loss_sum: 0.0,
+            app_sum: 0.0,
+            sq: 0.0,
+            count: 0.0,
+            pca_sq: 0.0,
+            truth_sq: 0.0,
+            pca_count: 0.0,
+            cct_err: 0.0,
+            cct_n: 0.0,
+            b_err: 0.0,
+            b_n: 0.0,
+            fmel: Agreement::default(),
+            fblood: Agreement::default(),
+            fmel_w: Agreement::default(),
+            fblood_w: Agreement::default(),
+            groups: ["I-II", "III-IV", "V-VI"]
+                .iter()
+                .map(|g| (g.to_string(), Agreement::default(), Agreement::default()))
+                .collect(),
+        }
+    }
+
+    /// The fit's and the decoded truth's error on the PCA-camera images (`has`) of a batch.
+    fn add_truth_decode(&mut self, v: &BatchValues, t_rgb: &[f32], items: &[&Item], has: &[bool]) {
+        let n_px = items.first().map_or(0, |i| i.mask.len());
+        for (j, item) in items.iter().enumerate() {
+            if !has[j] {
+                continue;
+            }
+            for k in (0..n_px).filter(|&k| item.mask[k] > 0.5) {
+                for c in 0..3 {
+                    let q = (j * 3 + c) * n_px + k;
+                    self.pca_sq += ((v.pred[q] - v.xs[q]) as f64).powi(2);
+                    self.truth_sq += ((t_rgb[q] - v.xs[q]) as f64).powi(2);
+                    self.pca_count += 1.0;
+                }
+            }
+        }
+    }
+
+    /// Image `j` of the batch: its reconstruction error, and its truth where it has one.
+    fn add_image(&mut self, v: &BatchValues, j: usize, item: &Item) {
+        let n_px = item.mask.len();
+        for k in 0..n_px {
+            if item.mask[k] > 0.5 {
+                for c in 0..3 {
+                    let e = v.pred[(j * 3 + c) * n_px + k] - v.xs[(j * 3 + c) * n_px + k];
+                    self.sq += (e * e) as f64;
+                    self.count += 1.0;
+                }
+            }
+        }
+        if let Some(t) = &item.truth {
+            self.add_maps(v, j, item, t);
+            self.add_params(v, j, t);
+        }
+    }
+
+    /// The maps against the truth: overall, per group, and within the image (means removed).
+    fn add_maps(&mut self, v: &BatchValues, j: usize, item: &Item, t: &ItemTruth) {
+        let n_px = item.mask.len();
+        let (pm, pb) = (
+            &v.pm[j * n_px..(j + 1) * n_px],
+            &v.pb[j * n_px..(j + 1) * n_px],
+        );
+        let g = self
+            .groups
+            .iter_mut()
+            .find(|g| g.0 == fitzpatrick_group(t.meta.skin_type))
+            .expect("three groups");
+        let inside: Vec<usize> = (0..n_px).filter(|&k| item.mask[k] > 0.5).collect();
+        for &k in &inside {
+            let (a, b) = (pm[k] as f64, t.fmel[k] as f64);
+            self.fmel.add(a, b);
+            g.1.add(a, b);
+            let (a, b) = (pb[k] as f64, t.fblood[k] as f64);
+            self.fblood.add(a, b);
+            g.2.add(a, b);
+        }
+        if inside.is_empty() {
+            return;
+        }
+        let mean = |v: &dyn Fn(usize) -> f64| {
+            inside.iter().map(|&k| v(k)).sum::<f64>() / inside.len() as f64
+        };
+        let (mp, mt) = (mean(&|k| pm[k] as f64), mean(&|k| t.fmel[k] as f64));
+        let (bp, bt) = (mean(&|k| pb[k] as f64), mean(&|k| t.fblood[k] as f64));
+        for &k in &inside {
+            self.fmel_w.add(pm[k] as f64 - mp, t.fmel[k] as f64 - mt);
+            self.fblood_w
+                .add(pb[k] as f64 - bp, t.fblood[k] as f64 - bt);
+        }
+    }
+
+    /// CCT error where the dominant true illuminant is daylight; b error for a PCA camera.
+    fn add_params(&mut self, v: &BatchValues, j: usize, t: &ItemTruth) {
+        let dominant = t
+            .meta
+            .light_weights
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| i);
+        if let (Some(c), Some(1)) = (&v.cct, dominant) {
+            self.cct_err += (c[j] as f64 - t.meta.cct_k).abs();
+            self.cct_n += 1.0;
+        }
+        if let (Some(bp), Some(bt)) = (&v.b, t.meta.camera_b) {
+            self.b_err +=
+                ((bp[j * 2] as f64 - bt[0]).abs() + (bp[j * 2 + 1] as f64 - bt[1]).abs()) / 2.0;
+            self.b_n += 1.0;
+        }
+    }
+
+    fn finish(self, images: usize) -> Metrics {
+        let mut m = Metrics::default();
+        let n = images.max(1) as f64;
+        m.loss = self.loss_sum / n;
+        m.appearance = self.app_sum / n;
+        m.psnr_db = 10.0 * (1.0 / (self.sq / self.count.max(1.0))).log10();
+        if self.fmel.count() > 1 {
+            m.fmel_mae = Some(self.fmel.mae());
+            m.fmel_r = Some(self.fmel.pearson());
+            m.fblood_mae = Some(self.fblood.mae());
+            m.fblood_r = Some(self.fblood.pearson());
+            m.fmel_r_within = Some(self.fmel_w.pearson());
+            m.fblood_r_within = Some(self.fblood_w.pearson());
+            m.groups = self
+                .groups
+                .into_iter()
+                .filter(|g| g.1.count() > 1)
+                .map(|(name, a, b)| (name, a.mae(), a.pearson(), b.mae(), b.pearson(), a.count()))
+                .collect();
+        }
+        m.cct_mae_k = (self.cct_n > 0.0).then(|| self.cct_err / self.cct_n);
+        m.camera_b_mae = (self.b_n > 0.0).then(|| self.b_err / self.b_n);
+        let pca_count = self.pca_count;
+        let psnr = |sq: f64| 10.0 * (pca_count / sq.max(1e-30)).log10();
+        m.pca_psnr_db = (pca_count > 0.0).then(|| psnr(self.pca_sq));
+        m.truth_psnr_db = (pca_count > 0.0).then(|| psnr(self.truth_sq));
+        m
+    }
+}
+
+/// Evaluate `model` on `indices` of `data` (inference mode, plain device).
+pub fn evaluate(
+    model: &UNet,
+    decoder: &Decoder,
+    cfg: &OptimConfig,
+    data: &Dataset,
+    indices: &[usize],
+    device: &Device,
+    refine_steps: Steps,
+) -> Result<Metrics> {
+    let model = model.valid();
+    let mut s = Scores::new();
+    for chunk in indices.chunks(cfg.batch_size.max(1)) {
+        let (x, mask) = data.batch(chunk, device);
+        let enc = model.forward(x.clone());
+        let (input, dec) = refine_all(
+            decoder,
+            decoder.accept(enc.decoder_input()),
+            x.clone(),
+            mask.clone(),
+            refine_steps,
+        )?;
+        let mut l = loss(cfg, &dec, x.clone(), mask.clone());
+        let truth = (cfg.w_truth > 0.0)
+            .then(|| data.truth_batch(chunk, device))
+            .flatten();
+        if let Some(t) = truth {
+            let term = truth_term(&input, t, mask.clone());
+            l.total = l.total + term.mul_scalar(cfg.w_truth);
+        }
+        s.loss_sum += to_vec(l.total)[0] as f64 * chunk.len() as f64;
+        s.app_sum += to_vec(l.appearance)[0] as f64 * chunk.len() as f64;
+        let v = BatchValues {
+            pred: to_vec(dec.linear_srgb),
+            xs: to_vec(x),
+            pm: to_vec(dec.fmel),
+            pb: to_vec(dec.fblood),
+            cct: dec.cct.map(to_vec),
+            b: dec.b.map(to_vec),
+        };
+        let items: Vec<&Item> = chunk.iter().map(|&i| &data.items[i]).collect();
+        if let Some((truth, has)) = truth_input(decoder, data, chunk, device) {
+            let t_rgb = to_vec(decoder.forward(truth)?.linear_srgb);
+            s.add_truth_decode(&v, &t_rgb, &items, &has);
+        }
+        for (j, item) in items.iter().enumerate() {
+            s.add_image(&v, j, item);
+        }
+    }
+    Ok(s.finish(indices.len()))
+}
+
+/// What `evaluate_run` may change from the run's own settings.
+#[derive(Debug, Clone, Default)]
+pub struct EvalOptions {
+    /// Use the last checkpoint instead of the best one.
+    pub last: bool,
+    /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
+    pub refine: Option<usize>,
+    /// Joint scene refinement steps (default: the run's `model.refine_scene_steps`).
+    pub refine_scene: Option<usize>,
+    /// Decode under this scene instead of the run's: a scene that fixes the light and / or
+    /// camera (a calibrated capture) replaces what the encoder predicts for them.
+    pub scene: Option<crate::scene::Scene>,
+}
+
+/// Load a run (its config and best or last model) and score it on every image of `data`.
+pub fn evaluate_run(
+    run: &Path,
+    data: &Path,
+    opts: &EvalOptions,
+    backend: Backend,
+) -> Result<Metrics> {
+    let last = opts.last;
+    let paths = RunPaths {
+        root: run.to_path_buf(),
+    };
+    let cfg = TrainConfig::load(&paths.config())?;
+    let device = backend.device()?;
+    let model_path = if last {
+        paths.checkpoint_dir().join(paths.read_state()?.model_file)
+    } else {
+        paths.best_model()
+    };
+    let model = load_model(&cfg, &model_path, &device)?;
+    let dataset = Dataset::load(data, cfg.data.size, cfg.data.transfer)?;
+    if dataset.items.iter().all(|i| i.truth.is_none()) {
+        return Err(Error::input(
+            data,
+            "a simulated dataset with truth/ (made by `biofacenet simulate`)",
+        ));
+    }
+    let scene = opts.scene.clone().unwrap_or_else(|| cfg.scene.clone());
+    if scene.kind != cfg.scene.kind {
+        return Err(Error::invalid(
+            "scene",
+            format!("a scene of the run's kind ({:?})", cfg.scene.kind),
+        ));
+    }
+    let decoder = Decoder::new(&scene, &device)?;
+    let all: Vec<usize> = (0..dataset.items.len()).collect();
+    evaluate(
+        &model,
+        &decoder,
+        &cfg.train,
+        &dataset,
+        &all,
+        &device,
+        Steps {
+            scene: opts.refine_scene.unwrap_or(cfg.model.refine_scene_steps),
+            maps: opts.refine.unwrap_or(cfg.model.refine_steps),
+        },
+    )
+}

@@ -1,0 +1,339 @@
+//! `biofacenet train`: the autoencoder (U-Net encoder + fixed physics decoder), Adam, per-epoch
+//! metrics, atomic checkpoints and exact resume. The loss is `learn::loss`; the run's files
+//! are `learn::checkpoint`.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use crate::backend::Backend;
+use crate::decoder::{Decoder, to_vec};
+use crate::error::{Error, Result};
+use crate::io::{write_atomic, write_json};
+use crate::learn::checkpoint::{
+    CheckpointState, METRICS_HEADER, RunPaths, load_model, record_bytes,
+};
+use crate::learn::config::TrainConfig;
+use crate::learn::data::Dataset;
+use crate::learn::evaluate::{Metrics, evaluate};
+use crate::learn::export::export;
+use crate::learn::loss::{gauss_newton_term, loss, param_truth_term, truth_term};
+use crate::learn::model::UNet;
+use crate::learn::refine::Steps;
+use crate::simulate::Simulator;
+
+/// Options of `biofacenet train`.
+pub struct TrainOptions {
+    pub config: TrainConfig,
+    pub data: Option<PathBuf>,
+    pub out: PathBuf,
+    pub resume: bool,
+    pub force: bool,
+    pub backend: Backend,
+    pub progress: bool,
+    /// Stop after this many epochs of this invocation (to test resume); None = run to the end.
+    pub stop_after: Option<usize>,
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x:.6}"))
+}
+
+/// One `metrics.csv` row (`METRICS_HEADER`'s columns).
+pub fn metrics_row(epoch: usize, train_loss: f64, m: &Metrics, seconds: f64) -> String {
+    format!(
+        "{epoch},{train_loss:.6},{:.6},{:.3},{},{},{},{},{},{},{seconds:.1}",
+        m.loss,
+        m.psnr_db,
+        opt(m.fmel_mae),
+        opt(m.fmel_r),
+        opt(m.fblood_mae),
+        opt(m.fblood_r),
+        opt(m.cct_mae_k),
+        opt(m.camera_b_mae),
+    )
+}
+
+/// The dataset a run trains on: `--data`, or the config's simulated default.
+pub fn training_data(cfg: &TrainConfig, data: Option<&Path>, progress: bool) -> Result<Dataset> {
+    match data {
+        Some(dir) => Dataset::load(dir, cfg.data.size, cfg.data.transfer),
+        None => {
+            let sim = Simulator::new(cfg.data.size, &cfg.scene)?;
+            let bar = crate::progress::bar(cfg.data.simulate_count as u64, "simulate", progress);
+            let mut samples = Vec::with_capacity(cfg.data.simulate_count);
+            sim.for_each_sample(cfg.seed, cfg.data.simulate_count, |s| {
+                samples.push(s);
+                bar.inc(1);
+                Ok(())
+            })?;
+            bar.finish_and_clear();
+            Ok(Dataset::from_samples(
+                samples,
+                cfg.data.size,
+                cfg.data.transfer,
+            ))
+        }
+    }
+}
+
+/// The config a run uses: on resume the run's own (a different one given is an error);
+/// otherwise the given one, after clearing the output folder (`--force`) or refusing an
+/// existing one.
+fn run_config(opts: &TrainOptions, paths: &RunPaths) -> Result<TrainConfig> {
+    if opts.resume && paths.config().is_file() {
+        let saved = TrainConfig::load(&paths.config())?;
+        if saved != opts.config {
+            // The run's own config wins on resume; a different one on the command line is an error.
+            return Err(Error::invalid(
+                "config",
+                format!(
+                    "the config the run was started with ({}); omit --config to resume",
+                    paths.config().display()
+                ),
+            ));
+        }
+        return Ok(saved);
+    }
+    if !opts.resume {
+        crate::io::check_output_dir(&opts.out, opts.force)?;
+        if opts.out.exists() && opts.force {
+            std::fs::remove_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+        }
+    }
+    // (--resume of a run killed before it wrote its config starts it afresh.)
+    Ok(opts.config.clone())
+}
+
+/// The last checkpoint's model, optimizer record and state, when resuming a run that has one.
+fn resume_from(
+    paths: &RunPaths,
+    cfg: &TrainConfig,
+    device: &Device,
+) -> Result<(UNet, burn::optim::OptimizerRecord, CheckpointState)> {
+    let state = paths.read_state()?;
+    let ckpt = paths.checkpoint_dir();
+    let model = load_model(cfg, &ckpt.join(&state.model_file), device)?;
+    let optim_path = ckpt.join(&state.optim_file);
+    let bytes = std::fs::read(&optim_path).map_err(|e| Error::io(&optim_path, e))?;
+    let record =
+        burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+            .map_err(|e| Error::input(&optim_path, format!("an optimizer record ({e})")))?;
+    Ok((model, record, state))
+}
+
+/// The loss of one training batch: the configured terms summed.
+fn batch_loss(
+    cfg: &TrainConfig,
+    model: &UNet,
+    decoder: &Decoder,
+    data: &Dataset,
+    batch: &[usize],
+    device: &Device,
+) -> Result<Tensor<1>> {
+    let (x, mask) = data.batch(batch, device);
+    let enc = model.forward(x.clone());
+    let dec = decoder.forward(enc.decoder_input())?;
+    let t = &cfg.train;
+    let mut total = loss(t, &dec, x.clone(), mask.clone()).total;
+    if t.w_gauss_newton > 0.0 {
+        let gn = gauss_newton_term(decoder, &enc, &dec, x, mask.clone())?;
+        total = total + gn.mul_scalar(t.w_gauss_newton);
+    }
+    if t.w_truth > 0.0 {
+        if let Some(truth) = data.truth_batch(batch, device) {
+            let term = truth_term(&enc.decoder_input(), truth, mask.clone());
+            total = total + term.mul_scalar(t.w_truth);
+        }
+        let params = (t.w_truth_params > 0.0)
+            .then(|| data.truth_params(batch, device))
+            .flatten()
+            .and_then(|truth| param_truth_term(&enc, &dec, &truth));
+        if let Some(term) = params {
+            total = total + term.mul_scalar(t.w_truth * t.w_truth_params);
+        }
+    }
+    Ok(total)
+}
+
+/// Checkpoint a finished epoch: new files first, then the state that names them (and
+/// `metrics.csv`, `best/`), then remove the old ones.
+fn save_epoch(
+    paths: &RunPaths,
+    state: &mut CheckpointState,
+    epoch: usize,
+    model_bytes: &[u8],
+    optim_bytes: &[u8],
+    m: &Metrics,
+    row: String,
+) -> Result<()> {
+    let ckpt = paths.checkpoint_dir();
+    let (model_file, optim_file) = (
+        format!("model-e{epoch:04}.bpk"),
+        format!("optim-e{epoch:04}.bpk"),
+    );
+    write_atomic(&ckpt.join(&model_file), model_bytes)?;
+    write_atomic(&ckpt.join(&optim_file), optim_bytes)?;
+    if m.loss.is_finite() && m.loss < state.best_val_loss {
+        write_atomic(&paths.best_model(), model_bytes)?;
+        state.best_val_loss = m.loss;
+        state.best_epoch = epoch;
+        write_json(
+            &paths.root.join("best").join("metrics.json"),
+            &serde_json::json!({ "epoch": epoch, "metrics": m }),
+        )?;
+    }
+    let (old_model, old_optim) = (state.model_file.clone(), state.optim_file.clone());
+    state.epoch = epoch;
+    state.model_file = model_file;
+    state.optim_file = optim_file;
+    state.metrics_rows.push(row);
+    let csv = std::iter::once(METRICS_HEADER.to_string())
+        .chain(state.metrics_rows.iter().cloned())
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n";
+    write_atomic(&paths.metrics(), csv.as_bytes())?;
+    write_json(&paths.state(), state)?;
+    for old in [old_model, old_optim] {
+        if !old.is_empty() {
+            let _ = std::fs::remove_file(ckpt.join(old));
+        }
+    }
+    Ok(())
+}
+
+/// Train (or resume) a run. Returns the final validation metrics.
+pub fn train(opts: &TrainOptions) -> Result<Metrics> {
+    let paths = RunPaths {
+        root: opts.out.clone(),
+    };
+    let cfg = run_config(opts, &paths)?;
+    cfg.validate()?;
+    let data = training_data(&cfg, opts.data.as_deref(), opts.progress)?;
+    if !paths.state().is_file() {
+        // The config is the run's first file (after its data loaded: bad data leaves nothing),
+        // so a run killed at any later point can be resumed.
+        crate::io::create_output_dir(&opts.out, &opts.out)?;
+        write_atomic(&paths.config(), cfg.to_toml()?.as_bytes())?;
+    }
+    let (train_idx, val_idx) = data.split(cfg.data.val_fraction, cfg.seed);
+    if train_idx.is_empty() {
+        return Err(Error::invalid(
+            "data",
+            "at least one training image after the validation split",
+        ));
+    }
+    let device = opts.backend.autodiff_device()?;
+    let plain = opts.backend.device()?;
+    device.seed(cfg.seed);
+    let decoder = Decoder::new(&cfg.scene, &device)?;
+    let val_decoder = Decoder::new(&cfg.scene, &plain)?;
+
+    for dir in ["checkpoint", "best"] {
+        crate::io::create_output_dir(&paths.root.join(dir), &opts.out)?;
+    }
+    let mut model = cfg.model.init(&cfg.scene, &device);
+    let mut optim = AdamConfig::new()
+        .with_epsilon(cfg.train.adam_epsilon as f32)
+        .init();
+    let mut state = CheckpointState::default();
+    if opts.resume && paths.state().is_file() {
+        let (m, record, s) = resume_from(&paths, &cfg, &device)?;
+        (model, state) = (m, s);
+        optim = optim.load_record(record);
+    } else {
+        write_json(
+            &paths.root.join("run.json"),
+            &serde_json::json!({ "versions": crate::io::versions(), "seed": cfg.seed, "backend": opts.backend,
+                                 "data": opts.data.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated (config data.simulate_count, seed)".into()),
+                                 "train_images": train_idx.len(), "val_images": val_idx.len() }),
+        )?;
+    }
+
+    let mut last = Metrics::default();
+    let steps_per_epoch = train_idx.len().div_ceil(cfg.train.batch_size);
+    let mut epochs_run = 0;
+    for epoch in state.epoch + 1..=cfg.train.epochs {
+        if opts.stop_after.is_some_and(|k| epochs_run >= k) {
+            break;
+        }
+        let started = std::time::Instant::now();
+        let mut order = train_idx.clone();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+            cfg.seed.wrapping_add(epoch as u64),
+        ));
+        let bar = crate::progress::bar(
+            steps_per_epoch as u64,
+            &format!("epoch {epoch}/{}", cfg.train.epochs),
+            opts.progress,
+        );
+        let mut train_loss = 0.0;
+        for (step, batch) in order.chunks(cfg.train.batch_size).enumerate() {
+            let total = batch_loss(&cfg, &model, &decoder, &data, batch, &device)?;
+            let value = to_vec(total.clone())[0] as f64;
+            if !value.is_finite() {
+                return Err(Error::Diverged(format!(
+                    "training diverged: loss is {value} at epoch {epoch}, step {}; the last good checkpoint (epoch {}) is kept in {}",
+                    step + 1,
+                    state.epoch,
+                    paths.checkpoint_dir().display()
+                )));
+            }
+            train_loss += value * batch.len() as f64;
+            let grads = GradientsParams::from_grads(total.backward(), &model);
+            let global = (epoch - 1) * steps_per_epoch + step;
+            model = optim.step(
+                cfg.train.lr_at(global, cfg.train.epochs * steps_per_epoch),
+                model,
+                grads,
+            );
+            bar.set_message(format!("loss {value:.5}"));
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        train_loss /= train_idx.len() as f64;
+        let val = if val_idx.is_empty() {
+            &train_idx
+        } else {
+            &val_idx
+        };
+        let m = evaluate(
+            &model,
+            &val_decoder,
+            &cfg.train,
+            &data,
+            val,
+            &plain,
+            Steps::default(),
+        )?;
+        let row = metrics_row(epoch, train_loss, &m, started.elapsed().as_secs_f64());
+        if opts.progress {
+            eprintln!("{row}");
+        }
+        let optim_bytes = optim
+            .to_record()
+            .into_bytes()
+            .map_err(|e| Error::Internal(format!("serialising the optimizer: {e}")))?;
+        save_epoch(
+            &paths,
+            &mut state,
+            epoch,
+            &record_bytes(&model)?,
+            &optim_bytes,
+            &m,
+            row,
+        )?;
+        last = m;
+        epochs_run += 1;
+    }
+    if state.epoch == cfg.train.epochs && paths.best_model().is_file() {
+        let best = load_model(&cfg, &paths.best_model(), &plain)?;
+        export(&best, &cfg, &paths.root.join("model.safetensors"))?;
+    }
+    Ok(last)
+}

@@ -1,0 +1,119 @@
+//! The colour of a skin pixel under a video's fixed light and camera: the spectral decode
+//! (f64, the scene's grid), or the RGB table over (fmel, fblood) built from it once per video.
+
+use crate::error::{Error, Result};
+use crate::physics::camera::{self, Rgb};
+use crate::physics::image::render_pixel;
+use crate::physics::skin::SkinModel;
+use crate::video::synthesize::sources::Source;
+
+/// The spectral decode of one pixel (linear sRGB).
+pub struct Spectral {
+    skin: SkinModel,
+    light: Vec<f64>,
+    camera: Rgb<Vec<f64>>,
+    t: [[f64; 3]; 3],
+}
+
+impl Spectral {
+    pub fn new(source: &Source, preset: crate::physics::skin::Preset) -> Result<Self> {
+        let cmf = camera::cmf_on_grid(&source.grid)?;
+        Ok(Self {
+            skin: SkinModel::new(preset, &source.grid)?,
+            t: camera::t_matrix(&source.camera, &cmf)?,
+            light: source.light.clone(),
+            camera: source.camera.clone(),
+        })
+    }
+
+    pub fn rgb(&self, fmel: f64, fblood: f64) -> [f64; 3] {
+        render_pixel(
+            &self.skin.reflectance(fmel, fblood),
+            &self.light,
+            &self.camera,
+            &self.t,
+        )
+        .linear_srgb
+    }
+}
+
+/// RGB over (fmel, fblood) on cube-root axes spanning [lo, hi] of each.
+pub struct RgbTable {
+    pub size: usize,
+    u_mel: (f64, f64),
+    u_blood: (f64, f64),
+    values: Vec<[f64; 3]>,
+}
+
+impl RgbTable {
+    pub fn build(
+        spec: &Spectral,
+        size: usize,
+        fmel: (f64, f64),
+        fblood: (f64, f64),
+    ) -> Result<Self> {
+        if size < 2 {
+            return Err(Error::invalid(
+                "--table-size",
+                format!("at least 2, got {size}"),
+            ));
+        }
+        let axis = |(lo, hi): (f64, f64)| {
+            let (a, b) = (lo.max(0.0).cbrt(), hi.max(0.0).cbrt());
+            if b - a < 1e-9 { (a, a + 1e-6) } else { (a, b) }
+        };
+        let (um, ub) = (axis(fmel), axis(fblood));
+        let node = |(a, b): (f64, f64), i: usize| {
+            let u = a + (b - a) * i as f64 / (size - 1) as f64;
+            u * u * u
+        };
+        let mut values = Vec::with_capacity(size * size);
+        for i in 0..size {
+            let b = node(ub, i);
+            for j in 0..size {
+                values.push(spec.rgb(node(um, j), b));
+            }
+        }
+        Ok(Self {
+            size,
+            u_mel: um,
+            u_blood: ub,
+            values,
+        })
+    }
+
+    #[inline]
+    pub fn rgb(&self, fmel: f64, fblood: f64) -> [f64; 3] {
+        let n = self.size;
+        let pos = |f: f64, (a, b): (f64, f64)| {
+            ((f.max(0.0).cbrt() - a) / (b - a) * (n - 1) as f64).clamp(0.0, (n - 1) as f64)
+        };
+        let (px, py) = (pos(fmel, self.u_mel), pos(fblood, self.u_blood));
+        let (x0, y0) = ((px as usize).min(n - 2), (py as usize).min(n - 2));
+        let (tx, ty) = (px - x0 as f64, py - y0 as f64);
+        let v = &self.values;
+        let (a, b, c, d) = (
+            v[y0 * n + x0],
+            v[y0 * n + x0 + 1],
+            v[(y0 + 1) * n + x0],
+            v[(y0 + 1) * n + x0 + 1],
+        );
+        std::array::from_fn(|k| {
+            (1.0 - ty) * ((1.0 - tx) * a[k] + tx * b[k]) + ty * ((1.0 - tx) * c[k] + tx * d[k])
+        })
+    }
+}
+
+/// The range of fmel and fblood · scale over the masked pixels (and their neighbours, for
+/// motion's bilinear sampling).
+pub fn map_ranges(source: &Source, scale: &[f64]) -> ((f64, f64), (f64, f64)) {
+    let (slo, shi) = scale
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    let (mut m, mut b) = ((f64::MAX, f64::MIN), (f64::MAX, f64::MIN));
+    for k in 0..source.fmel.len() {
+        m = (m.0.min(source.fmel[k]), m.1.max(source.fmel[k]));
+        b = (b.0.min(source.fblood[k]), b.1.max(source.fblood[k]));
+    }
+    (m, (b.0 * slo.min(1.0), b.1 * shi.max(1.0)))
+}

@@ -1,0 +1,169 @@
+//! The scene's `[video]` effects frame by frame: motion (a seeded random walk of the map),
+//! intensity flicker and drift, locked auto-exposure, shot and read noise, quantisation. Each
+//! runs only when its table is in the scene.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::physics::image::linear_to_srgb;
+use crate::scene::VideoEffects;
+use crate::simulate::normal;
+use crate::video::synthesize::sources::{Source, bilinear};
+
+/// A frame-rendering plan: maps, per-frame scales, effects.
+pub struct Plan<'a> {
+    pub source: &'a Source,
+    pub scale: &'a [f64],
+    pub fps: f64,
+    pub effects: &'a VideoEffects,
+    pub seed: u64,
+    pub offsets: Vec<(f64, f64)>,
+    pub intensity: Vec<f64>,
+    /// The exposure gain (1 without `[video.exposure]`).
+    pub exposure_gain: f64,
+}
+
+impl<'a> Plan<'a> {
+    pub fn new(
+        source: &'a Source,
+        scale: &'a [f64],
+        fps: f64,
+        effects: &'a VideoEffects,
+        seed: u64,
+    ) -> Self {
+        let t_frames = scale.len();
+        let offsets = match &effects.motion {
+            Some(m) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d6f_7469_6f6e);
+                let mut p = (0.0, 0.0);
+                (0..t_frames)
+                    .map(|_| {
+                        let (a, b) = (normal(&mut rng), normal(&mut rng));
+                        p.0 = (p.0 + m.step_px * a).clamp(-m.max_px, m.max_px);
+                        p.1 = (p.1 + m.step_px * b).clamp(-m.max_px, m.max_px);
+                        p
+                    })
+                    .collect()
+            }
+            None => Vec::new(),
+        };
+        let intensity = match &effects.intensity {
+            Some(i) => (0..t_frames)
+                .map(|k| {
+                    let t = k as f64 / fps;
+                    let frac = k as f64 / (t_frames.max(2) - 1) as f64;
+                    1.0 + i.flicker * (std::f64::consts::TAU * i.flicker_hz * t).sin()
+                        + i.drift * frac
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        Self {
+            source,
+            scale,
+            fps,
+            effects,
+            seed,
+            offsets,
+            intensity,
+            exposure_gain: 1.0,
+        }
+    }
+
+    /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
+    pub fn expose(&mut self, lookup: &dyn Fn(f64, f64) -> [f64; 3]) {
+        if let Some(e) = &self.effects.exposure {
+            let src = self.source;
+            let (mut y, mut n) = (0.0, 0usize);
+            for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
+                let c = lookup(src.fmel[k], src.fblood[k]);
+                y += 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+                n += 1;
+            }
+            let mean = y / n.max(1) as f64;
+            self.exposure_gain = if mean > 0.0 {
+                (e.target / mean).min(e.max_gain)
+            } else {
+                e.max_gain
+            };
+        }
+    }
+
+    /// Frame `k` as encoded sRGB values in [0, 1], [H·W·3].
+    pub fn frame(&self, k: usize, lookup: &dyn Fn(f64, f64) -> [f64; 3]) -> Vec<f32> {
+        let src = self.source;
+        let n = src.size;
+        let s = self.scale[k];
+        let gain = self.exposure_gain * self.intensity.get(k).copied().unwrap_or(1.0);
+        let offset = self.offsets.get(k).copied();
+        let mut out = vec![0f32; n * n * 3];
+        let mut rng = self.effects.noise.as_ref().map(|_| {
+            let mut r = ChaCha8Rng::seed_from_u64(self.seed);
+            r.set_stream(k as u64 + 1);
+            r
+        });
+        for y in 0..n {
+            for x in 0..n {
+                let i = y * n + x;
+                let (inside, fm, fb) = match offset {
+                    None => (src.mask[i], src.fmel[i], src.fblood[i]),
+                    Some((dx, dy)) => {
+                        let (sx, sy) = (x as f64 - dx, y as f64 - dy);
+                        let (xn, yn) = (sx.round(), sy.round());
+                        let inside = xn >= 0.0
+                            && yn >= 0.0
+                            && (xn as usize) < n
+                            && (yn as usize) < n
+                            && src.mask[yn as usize * n + xn as usize];
+                        (
+                            inside,
+                            bilinear(&src.fmel, n, sx, sy),
+                            bilinear(&src.fblood, n, sx, sy),
+                        )
+                    }
+                };
+                let mut rgb = if inside { lookup(fm, fb * s) } else { [0.0; 3] };
+                for (c, v) in rgb.iter_mut().enumerate() {
+                    *v *= gain;
+                    if let (Some(noise), Some(r)) = (&self.effects.noise, rng.as_mut()) {
+                        let fw = noise.full_well_e;
+                        let shot = (v.max(0.0) / fw).sqrt();
+                        *v += shot * normal(r) + noise.read_e / fw * normal(r);
+                    }
+                    let mut e = linear_to_srgb(v.clamp(0.0, 1.0));
+                    if let Some(bits) = self.effects.quantize_bits {
+                        let levels = ((1u32 << bits) - 1) as f64;
+                        e = (e * levels).round() / levels;
+                    }
+                    out[i * 3 + c] = e as f32;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The mask a pulse tool should average over: the source mask, eroded by the motion bound.
+pub fn video_mask(source: &Source, effects: &VideoEffects) -> Vec<bool> {
+    let n = source.size;
+    let r = effects
+        .motion
+        .as_ref()
+        .map(|m| m.max_px.ceil() as isize + 1)
+        .unwrap_or(0);
+    (0..n * n)
+        .map(|i| {
+            let (x, y) = ((i % n) as isize, (i / n) as isize);
+            (-r..=r).all(|dy| {
+                (-r..=r).all(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && xx < n as isize
+                        && yy < n as isize
+                        && source.mask[yy as usize * n + xx as usize]
+                })
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,185 @@
+//! `biofacenet synthesize`: PPG-driven face videos (Wang et al. 2022).
+//!
+//! The blood map pulses per frame, fblood_t = fblood_ref · s_t, with s_t from the PPG
+//! (`ratio`: p_t / mean p, the paper's; `depth`: 1 + d·p̃_t with p̃ in [-1, 1]); each frame is
+//! decoded under the fixed light and camera of the source. With light and camera fixed, the
+//! spectral model collapses to an RGB table over (fmel, fblood) built once per video (cube-root
+//! axes over exactly the range the video needs); each frame is then a 2-D lookup. `--path full`
+//! runs the spectral decode per pixel instead.
+//!
+//! The stages, one file each: `plan` (the job, its manifest and shard, the PPG's blood scale),
+//! `sources` (the maps, light and camera), `colour` (a pixel's colour: spectral or the table),
+//! `effects` (motion, intensity, exposure, noise, quantisation per frame) and `output` (the
+//! files).
+
+pub mod colour;
+pub mod effects;
+pub mod output;
+pub mod plan;
+pub mod sources;
+
+use serde_json::json;
+
+use crate::error::{Error, Result};
+use crate::io::{StagedDir, write_json};
+use crate::scene::Scene;
+use crate::video::ppg::PpgSource;
+use crate::video::synthesize::colour::{RgbTable, Spectral, map_ranges};
+use crate::video::synthesize::effects::{Plan, video_mask};
+use crate::video::synthesize::output::{
+    Lookup, Report, write_frames, write_mask, write_npy, write_ppg_csv,
+};
+use crate::video::synthesize::plan::{Job, RenderPath, blood_scale};
+use crate::video::synthesize::sources::Source;
+
+/// A job's frame rate, duration and bit depth, checked.
+fn check_job(job: &Job) -> Result<()> {
+    if !(job.fps.is_finite() && (6.0..=1000.0).contains(&job.fps)) {
+        return Err(Error::invalid(
+            "--fps",
+            format!("a frame rate in [6, 1000], got {}", job.fps),
+        ));
+    }
+    if !(job.seconds.is_finite() && job.seconds > 0.0 && job.seconds <= 3600.0) {
+        return Err(Error::invalid(
+            "--seconds",
+            format!("a duration in (0, 3600] s, got {}", job.seconds),
+        ));
+    }
+    if job.bits != 8 && job.bits != 16 {
+        return Err(Error::invalid(
+            "--bits",
+            format!("8 or 16, got {}", job.bits),
+        ));
+    }
+    Ok(())
+}
+
+/// The job's source (truth or decomposition) under the scene, resized as asked.
+fn job_source(job: &Job, scene: &Scene, backend: crate::backend::Backend) -> Result<Source> {
+    let mut source = match (&job.truth, &job.albedo, &job.checkpoint) {
+        (Some(t), None, None) => Source::from_truth(t, scene)?,
+        (None, Some(a), Some(c)) => Source::from_decomposition(a, c, backend)?,
+        _ => {
+            return Err(Error::invalid(
+                "source",
+                "either --truth SIM_DIR/ID, or --albedo FILE with --checkpoint RUN",
+            ));
+        }
+    };
+    source.apply_scene(scene)?;
+    if let Some(size) = job.size {
+        if !(8..=2048).contains(&size) {
+            return Err(Error::invalid("--size", format!("8..=2048 px, got {size}")));
+        }
+        source.resize(size);
+    }
+    Ok(source)
+}
+
+/// A spot check of the table against the spectral decode on frame 0's maps (every 7th skin
+/// pixel): the largest absolute error in linear RGB.
+fn table_spot_check(t: &RgbTable, spectral: &Spectral, source: &Source, scale0: f64) -> f64 {
+    let mut e: f64 = 0.0;
+    for k in (0..source.fmel.len())
+        .filter(|&k| source.mask[k])
+        .step_by(7)
+    {
+        let (fm, fb) = (source.fmel[k], source.fblood[k] * scale0);
+        let (a, b) = (t.rgb(fm, fb), spectral.rgb(fm, fb));
+        e = e.max((0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f64::max));
+    }
+    e
+}
+
+/// Make one video.
+pub fn synthesize(
+    job: &Job,
+    force: bool,
+    backend: crate::backend::Backend,
+    progress: bool,
+) -> Result<Report> {
+    let started = std::time::Instant::now();
+    let scene = match &job.scene {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default(),
+    };
+    check_job(job)?;
+    let source = job_source(job, &scene, backend)?;
+    let frames = (job.seconds * job.fps).round() as usize;
+    if frames < 2 {
+        return Err(Error::invalid("--seconds", "at least 2 frames"));
+    }
+    let seed = job.seed.unwrap_or(0);
+    let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
+    let p = ppg.at_rate(job.fps, frames)?;
+    let scale = blood_scale(&p, job.modulation)?;
+    let spectral = Spectral::new(&source, scene.spectral.preset)?;
+    let use_table = job.path != RenderPath::Full;
+    let table = if use_table {
+        let (m, b) = map_ranges(&source, &scale);
+        Some(RgbTable::build(&spectral, job.table_size, m, b)?)
+    } else {
+        None
+    };
+    let table_err = table
+        .as_ref()
+        .map(|t| table_spot_check(t, &spectral, &source, scale[0]));
+    let mut plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
+    let lookup: Box<Lookup> = match &table {
+        Some(t) => Box::new(move |m, b| t.rgb(m, b)),
+        None => Box::new(|m, b| spectral.rgb(m, b)),
+    };
+    plan.expose(lookup.as_ref());
+
+    let staged = StagedDir::new(&job.out, force)?;
+    let root = staged.path().to_path_buf();
+    let frames_dir = root.join("frames");
+    std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+    let bar = crate::progress::bar(frames as u64, "synthesize", progress);
+    let n = source.size;
+    let values = write_frames(
+        &plan,
+        lookup.as_ref(),
+        frames,
+        job.bits,
+        job.npy,
+        &frames_dir,
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    if job.npy {
+        write_npy(&root, values, frames, n)?;
+    }
+    write_ppg_csv(&root, job.fps, &p, &scale)?;
+    write_mask(&root, &video_mask(&source, &scene.video), n)?;
+    let path_name = if use_table { "table" } else { "full" };
+    write_json(
+        &root.join("meta.json"),
+        &json!({
+            "command": "synthesize",
+            "job": job,
+            "scene": scene,
+            "seed": seed,
+            "source": source.describe,
+            "ppg": ppg.describe(),
+            "frames": frames, "fps": job.fps, "size": n,
+            "render_path": path_name,
+            "exposure_gain": plan.exposure_gain,
+            "table_size": table.as_ref().map(|t| t.size),
+            "table_spot_check_max_abs_err_linear": table_err,
+            "outputs": { "frames": "frames/frame_NNNNN.png, sRGB-encoded", "ppg.csv": "ground truth at the video rate: the PPG and the blood scale applied to frame k",
+                         "mask.png": "skin pixels that stay inside the face under the scene's motion", "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },
+            "versions": crate::io::versions(),
+        }),
+    )?;
+    let out = staged.finish()?;
+    Ok(Report {
+        out,
+        frames,
+        size: n,
+        seconds_taken: started.elapsed().as_secs_f64(),
+        path: path_name,
+        table_max_abs_err: table_err,
+    })
+}

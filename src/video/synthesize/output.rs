@@ -1,0 +1,134 @@
+//! A video's files: the frames (rendered on all cores), `video.npy`, `ppg.csv`, `mask.png` and
+//! `meta.json`, written into a staged folder the caller renames into place.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::io::write_atomic;
+use crate::video::synthesize::effects::Plan;
+
+/// What one synthesized video reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub out: PathBuf,
+    pub frames: usize,
+    pub size: usize,
+    pub seconds_taken: f64,
+    pub path: &'static str,
+    pub table_max_abs_err: Option<f64>,
+}
+
+fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
+    let img: image::DynamicImage = if bits == 16 {
+        let data: Vec<u16> = frame.iter().map(|v| (v * 65535.0).round() as u16).collect();
+        image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(size as u32, size as u32, data)
+            .ok_or_else(|| Error::Internal("frame buffer".into()))?
+            .into()
+    } else {
+        let data: Vec<u8> = frame.iter().map(|v| (v * 255.0).round() as u8).collect();
+        image::RgbImage::from_raw(size as u32, size as u32, data)
+            .ok_or_else(|| Error::Internal("frame buffer".into()))?
+            .into()
+    };
+    crate::io::png_bytes(img)
+}
+
+/// The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode.
+pub type Lookup<'a> = dyn Fn(f64, f64) -> [f64; 3] + Sync + 'a;
+
+/// Render the `frames` frames of `plan` on up to 8 threads into `frames_dir`
+/// (frame_NNNNN.png); with `keep`, also return their values in order, [T·H·W·3].
+pub fn write_frames(
+    plan: &Plan,
+    lookup: &Lookup,
+    frames: usize,
+    bits: u8,
+    keep: bool,
+    frames_dir: &Path,
+    bar: &indicatif::ProgressBar,
+) -> Result<Vec<f32>> {
+    let n = plan.source.size;
+    let threads = std::thread::available_parallelism()
+        .map(|v| v.get())
+        .unwrap_or(1)
+        .clamp(1, 8);
+    let mut values: Vec<f32> = if keep {
+        vec![0f32; frames * n * n * 3]
+    } else {
+        Vec::new()
+    };
+    let chunks: Vec<Result<Vec<(usize, Vec<f32>)>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|w| {
+                scope.spawn(move || -> Result<Vec<(usize, Vec<f32>)>> {
+                    let mut kept = Vec::new();
+                    for k in (w..frames).step_by(threads) {
+                        let f = plan.frame(k, lookup);
+                        let path = frames_dir.join(format!("frame_{k:05}.png"));
+                        std::fs::write(&path, encode_frame(&f, n, bits)?)
+                            .map_err(|e| Error::io(&path, e))?;
+                        if keep {
+                            kept.push((k, f));
+                        }
+                        bar.inc(1);
+                    }
+                    Ok(kept)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(Error::Internal("a render thread panicked".into())))
+            })
+            .collect()
+    });
+    for c in chunks {
+        for (k, f) in c? {
+            values[k * n * n * 3..(k + 1) * n * n * 3].copy_from_slice(&f);
+        }
+    }
+    Ok(values)
+}
+
+/// `video.npy`: float32 [T, H, W, 3], the frames' values.
+pub fn write_npy(root: &Path, values: Vec<f32>, frames: usize, n: usize) -> Result<()> {
+    use ndarray_npy::WriteNpyExt;
+    let arr = ndarray::Array4::from_shape_vec((frames, n, n, 3), values)
+        .map_err(|e| Error::Internal(e.to_string()))?;
+    let path = root.join("video.npy");
+    let file = std::fs::File::create(&path).map_err(|e| Error::io(&path, e))?;
+    arr.write_npy(std::io::BufWriter::new(file))
+        .map_err(|e| Error::Internal(e.to_string()))
+}
+
+/// `ppg.csv`: the ground truth at the video rate and the blood scale of each frame.
+pub fn write_ppg_csv(root: &Path, fps: f64, ppg: &[f64], scale: &[f64]) -> Result<()> {
+    let mut csv = String::from("frame,time_s,ppg,fblood_scale\n");
+    for k in 0..scale.len() {
+        csv.push_str(&format!(
+            "{k},{:.6},{:.9},{:.9}\n",
+            k as f64 / fps,
+            ppg[k],
+            scale[k]
+        ));
+    }
+    write_atomic(&root.join("ppg.csv"), csv.as_bytes())
+}
+
+/// `mask.png`: the skin pixels a pulse tool should average over.
+pub fn write_mask(root: &Path, mask: &[bool], n: usize) -> Result<()> {
+    let mask_img = image::GrayImage::from_raw(
+        n as u32,
+        n as u32,
+        mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
+    )
+    .ok_or_else(|| Error::Internal("mask buffer".into()))?;
+    write_atomic(
+        &root.join("mask.png"),
+        &crate::io::png_bytes(mask_img.into())?,
+    )
+}
