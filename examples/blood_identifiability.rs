@@ -69,7 +69,6 @@ fn parse_args() -> Result<Args> {
 struct Study {
     data: Dataset,
     idx: Vec<usize>,
-    pixels: usize,
     scales: Vec<f64>,
     fits: Vec<Fit>,
     pick: Vec<usize>,
@@ -162,9 +161,9 @@ impl Study {
             let truth = it.truth.as_ref().expect("truth checked on load");
             let fb = &self.fits[choose(i)].fblood[i];
             let group = fitzpatrick_group(truth.meta.skin_type);
-            for k in 0..self.pixels {
-                if it.mask[k] > 0.5 {
-                    let (p, t) = (f64::from(fb[k]), f64::from(truth.fblood[k]));
+            for ((&f, &m), &t) in fb.iter().zip(&it.mask).zip(&truth.fblood) {
+                if m > 0.5 {
+                    let (p, t) = (f64::from(f), f64::from(t));
                     all.add(p, t);
                     if truth.meta.camera_b.is_some() {
                         pca.add(p, t);
@@ -254,7 +253,6 @@ fn main() -> Result<()> {
     let study = Study {
         data,
         idx,
-        pixels: size * size,
         scales: args.scales,
         fits,
         pick,

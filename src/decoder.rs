@@ -79,6 +79,10 @@ pub fn r_dermis_tensor<const D: usize>(mu_a: Tensor<D>, mu_s: Tensor<D>, d: f64)
 }
 
 /// How the reflectance stage is evaluated.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per decoder, built once: boxing would save nothing that matters"
+)]
 enum ReflectanceStage {
     Analytic(SkinBands),
     /// [size·size, bands] table, rows = u_blood, columns = u_mel.
@@ -88,6 +92,10 @@ enum ReflectanceStage {
     },
 }
 
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per decoder, built once: boxing would save nothing that matters"
+)]
 enum LightStage {
     /// Unit-sum E, [1, bands].
     Fixed(Tensor<2>),
@@ -99,6 +107,10 @@ enum LightStage {
     },
 }
 
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per decoder, built once: boxing would save nothing that matters"
+)]
 enum CameraStage {
     /// S: [1, 3, bands]; T: [1, 3, 3] (row-major, wb → XYZ).
     Fixed { s: Tensor<3>, t: Tensor<3> },

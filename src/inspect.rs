@@ -49,6 +49,9 @@ pub enum CameraChoice {
     Name(String),
 }
 
+/// A resolved camera: sensitivities, T (row-major, wb → XYZ) and a JSON description.
+pub type ResolvedCamera = (Rgb<Vec<f64>>, [[f64; 3]; 3], Value);
+
 impl CameraChoice {
     pub fn parse_b(s: &str) -> Result<Self> {
         let bad = || {
@@ -71,7 +74,7 @@ impl CameraChoice {
     }
 
     /// Sensitivities as the decoder uses them and T (row-major, wb → XYZ).
-    pub fn resolve(&self, grid: &Grid) -> Result<(Rgb<Vec<f64>>, [[f64; 3]; 3], Value)> {
+    pub fn resolve(&self, grid: &Grid) -> Result<ResolvedCamera> {
         let db = CameraDatabase::load()?;
         let (s, label) = match self {
             CameraChoice::B(b) => (

@@ -134,6 +134,9 @@ pub struct Simulator {
     cmf: Rgb<Vec<f64>>,
 }
 
+/// A drawn camera: PCA weights b (or None), a database camera's name (or None), sensitivities.
+type CameraDraw = (Option<[f64; 2]>, Option<String>, Rgb<Vec<f64>>);
+
 impl Simulator {
     pub fn new(size: usize, scene: &Scene) -> Result<Self> {
         if !(8..=1024).contains(&size) {
@@ -301,10 +304,8 @@ impl Simulator {
         Ok((w, cct, self.light.mixture(&w, cct)))
     }
 
-    fn draw_camera(
-        &self,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<(Option<[f64; 2]>, Option<String>, Rgb<Vec<f64>>)> {
+    /// A camera: PCA weights b or a database camera's name, and its sensitivities.
+    fn draw_camera(&self, rng: &mut ChaCha8Rng) -> Result<CameraDraw> {
         match self.scene.fixed_camera()? {
             Some(FixedCamera::Named(name)) => {
                 let i = self.db.find(&name)?;

@@ -23,7 +23,7 @@ impl Grid {
     /// A grid with the given step; the step must divide 320 nm (1, 2, 4, 5, 8, 10, 16, 20, 32, 40 …).
     pub fn new(step_nm: u32) -> Result<Self> {
         let span = (LAMBDA_MAX - LAMBDA_MIN) as u32;
-        if step_nm == 0 || span % step_nm != 0 {
+        if step_nm == 0 || !span.is_multiple_of(step_nm) {
             return Err(Error::invalid(
                 "step_nm",
                 format!("a step in nm that divides 320 (e.g. 1, 5, 10, 20), got {step_nm}"),

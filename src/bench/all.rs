@@ -125,8 +125,8 @@ fn score(r: &Reference, step: u32, refl: &[f64], bands: usize, rgb: &[[f64; 3]])
     }
     let (mut cmax, mut csq, mut dmax, mut dsum) = (0.0f64, 0.0, 0.0f64, 0.0);
     for (p, c) in rgb.iter().enumerate() {
-        for ch in 0..3 {
-            let e = (c[ch] - r.rgb[p][ch]).abs();
+        for (ch, v) in c.iter().enumerate() {
+            let e = (v - r.rgb[p][ch]).abs();
             cmax = cmax.max(e);
             csq += e * e;
         }

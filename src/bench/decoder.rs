@@ -263,11 +263,14 @@ pub fn steps_table_markdown(rows: &[StepRow]) -> String {
     s
 }
 
+/// One `direct_fit` row: step, SSE, fmel r, fblood r, fblood MAE.
+pub type FitRow = (usize, f64, f64, f64, f64);
+
 /// Recovering the maps of one simulated albedo by optimising its per-pixel logits directly
 /// (Adam on the logits, no encoder), with the light and camera known: shows whether the decoder
 /// and the simulated data let fmel and fblood be identified at all, separate from how well an
 /// encoder learns the inverse. Returns (step, SSE, fmel r, fblood r, fblood MAE) every 100 steps.
-pub fn direct_fit(steps: usize) -> Result<Vec<(usize, f64, f64, f64, f64)>> {
+pub fn direct_fit(steps: usize) -> Result<Vec<FitRow>> {
     use crate::decoder::DecoderInput;
     use crate::learn::evaluate::Agreement;
 

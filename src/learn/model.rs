@@ -73,14 +73,14 @@ impl ModelConfig {
     }
 
     pub fn validate(&self, image_size: usize) -> Result<()> {
-        if self.filters.len() < 2 || self.filters.iter().any(|&f| f == 0) {
+        if self.filters.len() < 2 || self.filters.contains(&0) {
             return Err(Error::invalid(
                 "model.filters",
                 "at least two positive filter counts",
             ));
         }
         let div = 1usize << (self.filters.len() - 1);
-        if image_size % div != 0 {
+        if !image_size.is_multiple_of(div) {
             return Err(Error::invalid(
                 "data.size",
                 format!(

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -160,17 +160,75 @@ fn batch_loss(
     Ok(total)
 }
 
+/// What an epoch's optimisation steps need.
+struct EpochSteps<'a> {
+    cfg: &'a TrainConfig,
+    decoder: &'a Decoder,
+    data: &'a Dataset,
+    device: &'a Device,
+    steps_per_epoch: usize,
+}
+
+impl EpochSteps<'_> {
+    /// One epoch of Adam steps over `order` (batches in that order; the learning rate of each
+    /// global step). Returns the model and the summed per-image training loss; a non-finite
+    /// loss stops with `Error::Diverged` naming the epoch and step.
+    fn run(
+        &self,
+        mut model: UNet,
+        optim: &mut ModuleOptimizer,
+        order: &[usize],
+        epoch: usize,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<(UNet, f64)> {
+        let t = &self.cfg.train;
+        let mut train_loss = 0.0;
+        for (step, batch) in order.chunks(t.batch_size).enumerate() {
+            let total = batch_loss(
+                self.cfg,
+                &model,
+                self.decoder,
+                self.data,
+                batch,
+                self.device,
+            )?;
+            let value = to_vec(total.clone())[0] as f64;
+            if !value.is_finite() {
+                return Err(Error::Diverged(format!(
+                    "training diverged: loss is {value} at epoch {epoch}, step {}",
+                    step + 1,
+                )));
+            }
+            train_loss += value * batch.len() as f64;
+            let grads = GradientsParams::from_grads(total.backward(), &model);
+            let global = (epoch - 1) * self.steps_per_epoch + step;
+            model = optim.step(
+                t.lr_at(global, t.epochs * self.steps_per_epoch),
+                model,
+                grads,
+            );
+            bar.set_message(format!("loss {value:.5}"));
+            bar.inc(1);
+        }
+        Ok((model, train_loss))
+    }
+}
+
 /// Checkpoint a finished epoch: new files first, then the state that names them (and
 /// `metrics.csv`, `best/`), then remove the old ones.
 fn save_epoch(
     paths: &RunPaths,
     state: &mut CheckpointState,
     epoch: usize,
-    model_bytes: &[u8],
-    optim_bytes: &[u8],
+    (model, optim): (&UNet, &ModuleOptimizer),
     m: &Metrics,
     row: String,
 ) -> Result<()> {
+    let model_bytes = &record_bytes(model)?;
+    let optim_bytes = &optim
+        .to_record()
+        .into_bytes()
+        .map_err(|e| Error::Internal(format!("serialising the optimizer: {e}")))?;
     let ckpt = paths.checkpoint_dir();
     let (model_file, optim_file) = (
         format!("model-e{epoch:04}.bpk"),
@@ -207,6 +265,32 @@ fn save_epoch(
     Ok(())
 }
 
+/// `run.json`: what made the run (versions, seed, backend, data, split sizes).
+fn write_run_json(
+    opts: &TrainOptions,
+    paths: &RunPaths,
+    cfg: &TrainConfig,
+    train_images: usize,
+    val_images: usize,
+) -> Result<()> {
+    write_json(
+        &paths.root.join("run.json"),
+        &serde_json::json!({ "versions": crate::io::versions(), "seed": cfg.seed, "backend": opts.backend,
+                             "data": opts.data.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated (config data.simulate_count, seed)".into()),
+                             "train_images": train_images, "val_images": val_images }),
+    )
+}
+
+/// The training images in epoch `epoch`'s order: a function of the seed and the epoch alone,
+/// so a resumed run shuffles as the uninterrupted one did.
+fn epoch_order(train_idx: &[usize], seed: u64, epoch: usize) -> Vec<usize> {
+    let mut order = train_idx.to_vec();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+        seed.wrapping_add(epoch as u64),
+    ));
+    order
+}
+
 /// Train (or resume) a run. Returns the final validation metrics.
 pub fn train(opts: &TrainOptions) -> Result<Metrics> {
     let paths = RunPaths {
@@ -237,64 +321,51 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
     for dir in ["checkpoint", "best"] {
         crate::io::create_output_dir(&paths.root.join(dir), &opts.out)?;
     }
-    let mut model = cfg.model.init(&cfg.scene, &device);
-    let mut optim = AdamConfig::new()
+    // Built before a resume replaces it, as the device's seeded stream has always been drawn.
+    let fresh = cfg.model.init(&cfg.scene, &device);
+    let optim = AdamConfig::new()
         .with_epsilon(cfg.train.adam_epsilon as f32)
         .init();
-    let mut state = CheckpointState::default();
-    if opts.resume && paths.state().is_file() {
-        let (m, record, s) = resume_from(&paths, &cfg, &device)?;
-        (model, state) = (m, s);
-        optim = optim.load_record(record);
+    let (mut model, mut optim, mut state) = if opts.resume && paths.state().is_file() {
+        let (model, record, state) = resume_from(&paths, &cfg, &device)?;
+        (model, optim.load_record(record), state)
     } else {
-        write_json(
-            &paths.root.join("run.json"),
-            &serde_json::json!({ "versions": crate::io::versions(), "seed": cfg.seed, "backend": opts.backend,
-                                 "data": opts.data.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated (config data.simulate_count, seed)".into()),
-                                 "train_images": train_idx.len(), "val_images": val_idx.len() }),
-        )?;
-    }
+        write_run_json(opts, &paths, &cfg, train_idx.len(), val_idx.len())?;
+        (fresh, optim, CheckpointState::default())
+    };
 
     let mut last = Metrics::default();
     let steps_per_epoch = train_idx.len().div_ceil(cfg.train.batch_size);
-    let mut epochs_run = 0;
-    for epoch in state.epoch + 1..=cfg.train.epochs {
+    let steps = EpochSteps {
+        cfg: &cfg,
+        decoder: &decoder,
+        data: &data,
+        device: &device,
+        steps_per_epoch,
+    };
+    for (epochs_run, epoch) in (state.epoch + 1..=cfg.train.epochs).enumerate() {
         if opts.stop_after.is_some_and(|k| epochs_run >= k) {
             break;
         }
         let started = std::time::Instant::now();
-        let mut order = train_idx.clone();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
-            cfg.seed.wrapping_add(epoch as u64),
-        ));
+        let order = epoch_order(&train_idx, cfg.seed, epoch);
         let bar = crate::progress::bar(
             steps_per_epoch as u64,
             &format!("epoch {epoch}/{}", cfg.train.epochs),
             opts.progress,
         );
-        let mut train_loss = 0.0;
-        for (step, batch) in order.chunks(cfg.train.batch_size).enumerate() {
-            let total = batch_loss(&cfg, &model, &decoder, &data, batch, &device)?;
-            let value = to_vec(total.clone())[0] as f64;
-            if !value.is_finite() {
-                return Err(Error::Diverged(format!(
-                    "training diverged: loss is {value} at epoch {epoch}, step {}; the last good checkpoint (epoch {}) is kept in {}",
-                    step + 1,
-                    state.epoch,
-                    paths.checkpoint_dir().display()
-                )));
-            }
-            train_loss += value * batch.len() as f64;
-            let grads = GradientsParams::from_grads(total.backward(), &model);
-            let global = (epoch - 1) * steps_per_epoch + step;
-            model = optim.step(
-                cfg.train.lr_at(global, cfg.train.epochs * steps_per_epoch),
-                model,
-                grads,
-            );
-            bar.set_message(format!("loss {value:.5}"));
-            bar.inc(1);
-        }
+        let (trained, mut train_loss) =
+            steps
+                .run(model, &mut optim, &order, epoch, &bar)
+                .map_err(|e| match e {
+                    Error::Diverged(msg) => Error::Diverged(format!(
+                        "{msg}; the last good checkpoint (epoch {}) is kept in {}",
+                        state.epoch,
+                        paths.checkpoint_dir().display()
+                    )),
+                    other => other,
+                })?;
+        model = trained;
         bar.finish_and_clear();
         train_loss /= train_idx.len() as f64;
         let val = if val_idx.is_empty() {
@@ -315,21 +386,8 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
         if opts.progress {
             eprintln!("{row}");
         }
-        let optim_bytes = optim
-            .to_record()
-            .into_bytes()
-            .map_err(|e| Error::Internal(format!("serialising the optimizer: {e}")))?;
-        save_epoch(
-            &paths,
-            &mut state,
-            epoch,
-            &record_bytes(&model)?,
-            &optim_bytes,
-            &m,
-            row,
-        )?;
+        save_epoch(&paths, &mut state, epoch, (&model, &optim), &m, row)?;
         last = m;
-        epochs_run += 1;
     }
     if state.epoch == cfg.train.epochs && paths.best_model().is_file() {
         let best = load_model(&cfg, &paths.best_model(), &plain)?;

@@ -77,7 +77,7 @@ impl CameraPca {
                 v.iter_mut().for_each(|e| *e = -*e);
             }
             let lambda = eig.eigenvalues[idx];
-            if !(lambda > 0.0) {
+            if lambda.is_nan() || lambda <= 0.0 {
                 return Err(Error::Internal(
                     "camera PCA: non-positive leading eigenvalue".into(),
                 ));
@@ -214,9 +214,9 @@ mod tests {
                     .fold(0.0, f64::max);
                 assert!(err <= 1e-5, "{name}: max error {err}");
             }
-            for k in 0..2 {
+            for (k, want) in eig.iter().enumerate().take(2) {
                 assert!(
-                    (pca.eigenvalues[k] - eig[k]).abs() < 5e-7,
+                    (pca.eigenvalues[k] - want).abs() < 5e-7,
                     "{suffix} eigenvalue {k}: {}",
                     pca.eigenvalues[k]
                 );

@@ -114,49 +114,58 @@ pub fn load_csv(path: &Path, rate_hz: Option<f64>) -> Result<Signal> {
             }
             r
         }
-        (_, false) => {
-            let (t0, t1) = (times[0].1, times[times.len() - 1].1);
-            let dt = (t1 - t0) / (times.len() - 1) as f64;
-            if t0.abs() > dt {
-                return Err(data_err(
-                    times[0].0,
-                    format!("`time_s` starting at 0 (one sample period {dt:.4} s), got {t0}"),
-                ));
-            }
-            if let Some(w) = times.windows(2).find(|w| w[1].1 <= w[0].1) {
-                return Err(data_err(
-                    w[1].0,
-                    format!("increasing `time_s`, got {} after {}", w[1].1, w[0].1),
-                ));
-            }
-            for w in times.windows(2) {
-                let step = w[1].1 - w[0].1;
-                if (step - dt).abs() > 0.01 * dt {
-                    return Err(data_err(
-                        w[1].0,
-                        format!("uniform `time_s` steps of {dt:.6} s (±1 %), got {step:.6} s"),
-                    ));
-                }
-            }
-            if let Some(r) = rate_hz
-                && (r - 1.0 / dt).abs() > 0.01 / dt
-            {
-                return Err(Error::invalid(
-                    "--ppg-rate",
-                    format!(
-                        "the rate of `time_s` ({:.4} Hz) or no --ppg-rate, got {r}",
-                        1.0 / dt
-                    ),
-                ));
-            }
-            1.0 / dt
-        }
+        (_, false) => rate_from_times(path, &times, rate_hz)?,
         (None, true) => unreachable!("checked above"),
     };
     Ok(Signal {
         rate_hz: rate,
         samples: values,
     })
+}
+
+/// The sample rate of a `time_s` column (line, value): it must start within one period of 0,
+/// increase and be uniform to 1 %; a `--ppg-rate` given too must agree with it.
+fn rate_from_times(path: &Path, times: &[(usize, f64)], rate_hz: Option<f64>) -> Result<f64> {
+    let data_err = |line: usize, expected: String| Error::Data {
+        file: path.display().to_string(),
+        line,
+        expected,
+    };
+    let (t0, t1) = (times[0].1, times[times.len() - 1].1);
+    let dt = (t1 - t0) / (times.len() - 1) as f64;
+    if t0.abs() > dt {
+        return Err(data_err(
+            times[0].0,
+            format!("`time_s` starting at 0 (one sample period {dt:.4} s), got {t0}"),
+        ));
+    }
+    if let Some(w) = times.windows(2).find(|w| w[1].1 <= w[0].1) {
+        return Err(data_err(
+            w[1].0,
+            format!("increasing `time_s`, got {} after {}", w[1].1, w[0].1),
+        ));
+    }
+    for w in times.windows(2) {
+        let step = w[1].1 - w[0].1;
+        if (step - dt).abs() > 0.01 * dt {
+            return Err(data_err(
+                w[1].0,
+                format!("uniform `time_s` steps of {dt:.6} s (±1 %), got {step:.6} s"),
+            ));
+        }
+    }
+    if let Some(r) = rate_hz
+        && (r - 1.0 / dt).abs() > 0.01 / dt
+    {
+        return Err(Error::invalid(
+            "--ppg-rate",
+            format!(
+                "the rate of `time_s` ({:.4} Hz) or no --ppg-rate, got {r}",
+                1.0 / dt
+            ),
+        ));
+    }
+    Ok(1.0 / dt)
 }
 
 /// Band-limited resampling to `rate_hz`, `count` samples from t = 0: a Blackman-windowed sinc

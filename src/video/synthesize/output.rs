@@ -38,6 +38,9 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
 /// The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode.
 pub type Lookup<'a> = dyn Fn(f64, f64) -> [f64; 3] + Sync + 'a;
 
+/// Frames a render thread keeps for `video.npy`: (index, values).
+type Kept = Vec<(usize, Vec<f32>)>;
+
 /// Render the `frames` frames of `plan` on up to 8 threads into `frames_dir`
 /// (frame_NNNNN.png); with `keep`, also return their values in order, [T·H·W·3].
 pub fn write_frames(
@@ -59,10 +62,10 @@ pub fn write_frames(
     } else {
         Vec::new()
     };
-    let chunks: Vec<Result<Vec<(usize, Vec<f32>)>>> = std::thread::scope(|scope| {
+    let chunks: Vec<Result<Kept>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|w| {
-                scope.spawn(move || -> Result<Vec<(usize, Vec<f32>)>> {
+                scope.spawn(move || -> Result<Kept> {
                     let mut kept = Vec::new();
                     for k in (w..frames).step_by(threads) {
                         let f = plan.frame(k, lookup);

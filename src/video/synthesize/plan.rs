@@ -47,7 +47,7 @@ pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
                 ));
             }
             let span = hi - lo;
-            if !(span > 1e-12 * (hi.abs() + lo.abs()).max(1e-300)) {
+            if span.is_nan() || span <= 1e-12 * (hi.abs() + lo.abs()).max(1e-300) {
                 return Err(Error::invalid(
                     "ppg",
                     format!("a PPG that varies over the clip, got a constant {lo}"),
