@@ -87,6 +87,10 @@ pub struct TrainArgs {
     /// Stop after this many epochs (the run can be resumed).
     #[arg(long)]
     pub stop_after: Option<usize>,
+    /// Train under this scene TOML instead of the config's `[scene]` (e.g. a calibrated
+    /// capture's fixed light and camera; the simulated set is then rendered under it too).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -130,6 +134,10 @@ pub struct DecomposeArgs {
     /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
     #[arg(long)]
     pub refine_scene: Option<usize>,
+    /// Decode under this scene TOML instead of the run's (a calibrated capture's fixed light
+    /// and camera replace the encoder's predictions for them).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -228,21 +236,27 @@ pub struct PulseArgs {
 pub struct BenchArgs {
     /// Which benchmark: `lut` (table size vs analytic reflectance), `train` (step time per model
     /// size), `direct-fit` (per-pixel optimisation of one image's maps, no encoder), `video`
-    /// (RGB table vs full spectral decode: error and frames/s) or `pulse` (synthesize → rPPG
-    /// per Fitzpatrick group and recording, with a negative control).
+    /// (RGB table vs full spectral decode: error and frames/s), `pulse` (synthesize → rPPG
+    /// per Fitzpatrick group and recording, with a negative control) or `curves` (a run's
+    /// validation r against steps and wall time).
     #[arg(long)]
     pub only: Option<String>,
     /// Fewer repetitions.
     #[arg(long)]
     pub quick: bool,
-    /// `pulse`: also round-trip each albedo through this trained run's `decompose`.
+    /// `pulse`: also round-trip each albedo through this trained run's `decompose`;
+    /// `curves`: the run whose curves to draw.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Without --only: where bench.csv, bench.json, bench.png and training.png go.
+    /// Without --only (and with `curves`): where bench.csv, bench.json, bench.png and
+    /// training.png (learning_curves.png) go.
     #[arg(long, default_value = "runs/bench")]
     pub out: PathBuf,
     #[arg(long)]
     pub force: bool,
+    /// `curves`: a second run to draw beside --checkpoint's.
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -411,8 +425,12 @@ fn train_config(config: Option<&Path>, out: &Path, resume: bool) -> Result<Train
 }
 
 fn train(a: TrainArgs, backend: Backend) -> Result<()> {
+    let mut config = train_config(a.config.as_deref(), &a.out, a.resume)?;
+    if let Some(p) = &a.scene {
+        config.scene = Scene::load(p)?;
+    }
     let opts = crate::learn::train::TrainOptions {
-        config: train_config(a.config.as_deref(), &a.out, a.resume)?,
+        config,
         data: a.data,
         out: a.out.clone(),
         resume: a.resume,
@@ -442,9 +460,10 @@ fn decompose(a: DecomposeArgs, backend: Backend) -> Result<()> {
         &a.input,
         &a.out,
         a.force,
-        crate::learn::decompose::RefineOverride {
+        crate::learn::decompose::Overrides {
             maps: a.refine,
-            scene: a.refine_scene,
+            scene_steps: a.refine_scene,
+            scene: a.scene.as_deref().map(Scene::load).transpose()?,
         },
         backend,
         is_tty(),
@@ -588,6 +607,15 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
                 video::speed_markdown(&by_table)
             );
         }
+        "curves" => {
+            let run = a
+                .checkpoint
+                .as_deref()
+                .ok_or_else(|| Error::invalid("--checkpoint", "a training run for `curves`"))?;
+            let md = crate::bench::curves::learning_curves(run, a.baseline.as_deref(), &a.out)?;
+            print!("{md}");
+            eprintln!("wrote {}", a.out.join("learning_curves.png").display());
+        }
         "pulse" => {
             let rows = video::pulse_round_trip(quick, a.checkpoint.as_deref())?;
             print!("{}", video::pulse_markdown(&rows));
@@ -616,7 +644,7 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
             return Err(Error::invalid(
                 "only",
                 format!(
-                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video` or `pulse`, got `{other}`"
+                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse` or `curves`, got `{other}`"
                 ),
             ));
         }

@@ -210,3 +210,53 @@ fn one_training_step_on_black_white_and_one_pixel_batches_stays_finite() {
         mask,
     );
 }
+
+/// The per-pixel branch (`model.pixel_hidden`, FiLM on the heads' logits) and the physics
+/// teacher's terms (`lesson_term`, `pixel_term`): one Adam step on black, white and random
+/// images, every value and gradient-stepped output finite.
+#[test]
+fn pixel_branch_and_lesson_terms_stay_finite_on_black_white_and_random_images() {
+    use biofacenet::learn::teacher::{lesson, lesson_term, pixel_lesson, pixel_term};
+    let d = device();
+    let calibrated = Scene::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs/scenes/calibrated_d65_canon40d.toml"),
+    )
+    .unwrap();
+    for scene in scenes().into_iter().chain([calibrated]) {
+        let cfg = ModelConfig {
+            filters: vec![4, 8],
+            head_hidden: 8,
+            pixel_hidden: 8,
+            ..ModelConfig::default()
+        };
+        let model = cfg.init(&scene, &d);
+        let dec = Decoder::new(&scene, &d).unwrap();
+        let n = 3;
+        let mut x = vec![0f32; n * 3 * 16 * 16];
+        x[3 * 256..6 * 256].iter_mut().for_each(|v| *v = 1.0);
+        for (k, v) in x[6 * 256..].iter_mut().enumerate() {
+            *v = ((k * 7919) % 1000) as f32 / 1000.0;
+        }
+        let x = t4(&x, [n, 3, 16, 16], &d);
+        let mask = Tensor::<4>::ones([n, 1, 16, 16], &d);
+        let enc = model.forward(x.clone());
+        assert!(finite(&to_vec(enc.maps.clone())));
+        let out = dec.forward(enc.decoder_input()).unwrap();
+        let mut total = loss(&OptimConfig::default(), &out, x.clone(), mask.clone()).total;
+        if scene.kind == SceneKind::Albedo {
+            let taught = lesson(&dec, mask.clone(), 1, 2).unwrap();
+            let lt = lesson_term(&model.forward(taught.x.clone()), &taught);
+            assert!(to_vec(lt.clone())[0].is_finite());
+            let px = pixel_lesson(&dec, 1, 2, &d).unwrap();
+            let pt = pixel_term(model.pixel_branch().unwrap(), &px);
+            assert!(to_vec(pt.clone())[0].is_finite());
+            total = total + lt + pt;
+        }
+        assert!(to_vec(total.clone())[0].is_finite());
+        let grads = GradientsParams::from_grads(total.backward(), &model);
+        let model = AdamConfig::new().init().step(1e-3, model, grads);
+        let out = dec.forward(model.forward(x).decoder_input()).unwrap();
+        assert!(finite(&to_vec(out.fmel)) && finite(&to_vec(out.fblood)));
+    }
+}

@@ -428,15 +428,19 @@ fn register_font() {
     });
 }
 
-fn plot_err<E: std::fmt::Display>(e: E) -> Error {
+pub(crate) fn plot_err<E: std::fmt::Display>(e: E) -> Error {
     Error::Internal(format!("plot: {e}"))
 }
 
-type Root<'a> =
+pub(crate) type Root<'a> =
     plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// A white PNG of `size` drawn by `draw`, written aside and renamed into place.
-fn write_png(path: &Path, size: (u32, u32), draw: impl FnOnce(&Root) -> Result<()>) -> Result<()> {
+pub(crate) fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Root) -> Result<()>,
+) -> Result<()> {
     use plotters::prelude::*;
     register_font();
     let tmp = path.with_extension("png.tmp.png");

@@ -86,6 +86,23 @@ pub struct OptimConfig {
     pub w_truth: f64,
     /// The light and camera heads' share of the truth term (`param_truth_term`, × w_truth).
     pub w_truth_params: f64,
+    /// Epochs of physics-only supervision first (`learn::teacher`: images the decoder makes
+    /// from maps, lights and cameras drawn from the priors, and the encoder taught to invert
+    /// them); their steps use the lesson's loss alone. 0: none, the paper's recipe.
+    pub physics_epochs: usize,
+    /// Steps that teach the per-pixel branch (`model.pixel_hidden`) alone on random pixels
+    /// decoded under lights and cameras from the priors (`learn::teacher::pixel_lesson`),
+    /// before the first epoch, with their own Adam. 0: none.
+    pub pixel_steps: usize,
+    /// The pixel lessons' starting learning rate, decayed by a cosine to 1 % (0: `lr`).
+    pub pixel_lr: f64,
+    /// In every epoch step, the weight of a pixel lesson's loss on the per-pixel branch added
+    /// to the step's loss (0: none): it keeps the branch an inverse of the decoder while the
+    /// paper's loss trains the rest.
+    pub w_pixel: f64,
+    /// After those epochs, the weight of a lesson's loss added to each step's paper loss
+    /// (0: the paper's loss alone).
+    pub w_physics: f64,
 }
 
 impl Default for OptimConfig {
@@ -104,6 +121,11 @@ impl Default for OptimConfig {
             adam_epsilon: 1e-5,
             w_truth: 0.0,
             w_truth_params: 0.0,
+            physics_epochs: 0,
+            pixel_steps: 0,
+            pixel_lr: 0.0,
+            w_pixel: 0.0,
+            w_physics: 0.0,
         }
     }
 }
@@ -186,6 +208,9 @@ impl TrainConfig {
             ("train.w_camera_prior", t.w_camera_prior),
             ("train.w_specular", t.w_specular),
             ("train.w_gauss_newton", t.w_gauss_newton),
+            ("train.w_physics", t.w_physics),
+            ("train.w_pixel", t.w_pixel),
+            ("train.pixel_lr", t.pixel_lr),
         ] {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(Error::invalid(

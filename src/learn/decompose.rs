@@ -57,11 +57,15 @@ pub struct Decomposer {
     pub refine: crate::learn::refine::Steps,
 }
 
-/// Command-line overrides of a run's refinement steps.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct RefineOverride {
+/// Command-line overrides of a run's settings.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// Per-pixel refinement steps.
     pub maps: Option<usize>,
-    pub scene: Option<usize>,
+    /// Joint map + light + camera refinement steps.
+    pub scene_steps: Option<usize>,
+    /// Decode under this scene (e.g. a calibrated capture's fixed light and camera).
+    pub scene: Option<crate::scene::Scene>,
 }
 
 impl Decomposer {
@@ -84,6 +88,19 @@ impl Decomposer {
             decoder,
             device,
         })
+    }
+
+    /// Decode under `scene` instead of the run's (same kind): what it fixes replaces the
+    /// encoder's predictions.
+    pub fn use_scene(&mut self, scene: crate::scene::Scene) -> Result<()> {
+        if scene.kind != self.cfg.scene.kind {
+            return Err(Error::invalid(
+                "scene",
+                format!("a scene of the run's kind ({:?})", self.cfg.scene.kind),
+            ));
+        }
+        self.decoder = Decoder::new(&scene, &self.device)?;
+        Ok(())
     }
 
     /// Decompose `file` (its mask from `mask_dir/<name>` or its alpha channel).
@@ -109,7 +126,7 @@ impl Decomposer {
         };
         let (x, mask_t) = data.batch(&[0], &self.device);
         let enc = self.model.forward(x.clone());
-        let input = enc.decoder_input();
+        let input = decoder.accept(enc.decoder_input());
         let (input, dec) =
             crate::learn::refine::refine_all(decoder, input, x, mask_t, self.refine)?;
         let light_logits = input.light_logits.clone();
@@ -185,16 +202,19 @@ pub fn decompose(
     input: &Path,
     out: &Path,
     force: bool,
-    refine: RefineOverride,
+    overrides: Overrides,
     backend: Backend,
     progress: bool,
 ) -> Result<usize> {
     let mut dec = Decomposer::open(run, backend)?;
-    if let Some(steps) = refine.maps {
+    if let Some(steps) = overrides.maps {
         dec.refine.maps = steps;
     }
-    if let Some(steps) = refine.scene {
+    if let Some(steps) = overrides.scene_steps {
         dec.refine.scene = steps;
+    }
+    if let Some(scene) = overrides.scene {
+        dec.use_scene(scene)?;
     }
     let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
         (dataset_images(input)?, Some(input.join("mask")))

@@ -84,6 +84,81 @@ pub struct Metrics {
     /// (what the decoder makes of the truth; the render used a finer spectral grid).
     pub pca_psnr_db: Option<f64>,
     pub truth_psnr_db: Option<f64>,
+    /// Per subset of the images (all; each Fitzpatrick group; PCA / database cameras), what
+    /// can be told apart: agreement across and within images, and the per-image
+    /// affine-invariant blood error.
+    pub breakdown: Vec<SubsetMetrics>,
+}
+
+/// The maps against the truth over one subset of the images.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SubsetMetrics {
+    pub subset: String,
+    pub images: usize,
+    pub pixels: usize,
+    pub fmel_r: f64,
+    pub fmel_mae: f64,
+    pub fblood_r: f64,
+    pub fblood_mae: f64,
+    /// Pearson r after removing each image's own means.
+    pub fmel_r_within: f64,
+    pub fblood_r_within: f64,
+    /// Mean over images of the RMSE of the true fblood against the best a·predicted + c fitted
+    /// per image: the error left once each image's blood level and gain are forgiven.
+    pub fblood_affine_rmse: f64,
+}
+
+/// Running sums of one subset.
+#[derive(Debug, Clone, Default)]
+struct Subset {
+    images: usize,
+    fmel: Agreement,
+    fblood: Agreement,
+    fmel_w: Agreement,
+    fblood_w: Agreement,
+    affine_rmse_sum: f64,
+}
+
+impl Subset {
+    fn finish(&self, name: &str) -> SubsetMetrics {
+        SubsetMetrics {
+            subset: name.to_string(),
+            images: self.images,
+            pixels: self.fmel.count(),
+            fmel_r: self.fmel.pearson(),
+            fmel_mae: self.fmel.mae(),
+            fblood_r: self.fblood.pearson(),
+            fblood_mae: self.fblood.mae(),
+            fmel_r_within: self.fmel_w.pearson(),
+            fblood_r_within: self.fblood_w.pearson(),
+            fblood_affine_rmse: self.affine_rmse_sum / self.images.max(1) as f64,
+        }
+    }
+}
+
+/// The subsets an image belongs to: all, its Fitzpatrick group, its camera kind.
+const SUBSETS: [&str; 6] = [
+    "all",
+    "I-II",
+    "III-IV",
+    "V-VI",
+    "PCA camera",
+    "database camera",
+];
+
+/// The RMSE of `t` against the least-squares a·p + c (p, t: one image's masked values).
+fn affine_rmse(p: &[f64], t: &[f64]) -> f64 {
+    let n = p.len().max(1) as f64;
+    let (mp, mt) = (p.iter().sum::<f64>() / n, t.iter().sum::<f64>() / n);
+    let (mut spp, mut spt, mut stt) = (0.0, 0.0, 0.0);
+    for (a, b) in p.iter().zip(t) {
+        let (da, db) = (a - mp, b - mt);
+        spp += da * da;
+        spt += da * db;
+        stt += db * db;
+    }
+    let explained = if spp > 0.0 { spt * spt / spp } else { 0.0 };
+    ((stt - explained).max(0.0) / n).sqrt()
 }
 
 /// The true maps, light and camera of `chunk` as decoder input, and which images have them
@@ -161,6 +236,8 @@ struct Scores {
     fblood_w: Agreement,
     /// Per Fitzpatrick group: (group, fmel, fblood).
     groups: Vec<(String, Agreement, Agreement)>,
+    /// `SUBSETS`, in order.
+    subsets: Vec<Subset>,
 }
 
 /// One batch's decoded values, flattened: the reconstruction, the input, the maps, CCT and b.
@@ -195,6 +272,7 @@ impl Scores {
                 .iter()
                 .map(|g| (g.to_string(), Agreement::default(), Agreement::default()))
                 .collect(),
+            subsets: vec![Subset::default(); SUBSETS.len()],
         }
     }
 
@@ -268,6 +346,41 @@ impl Scores {
             self.fblood_w
                 .add(pb[k] as f64 - bp, t.fblood[k] as f64 - bt);
         }
+        self.add_subsets(t, &inside, (pm, pb), (mp, mt, bp, bt));
+    }
+
+    /// The image's pixels into every subset it belongs to (`SUBSETS`).
+    fn add_subsets(
+        &mut self,
+        t: &ItemTruth,
+        inside: &[usize],
+        (pm, pb): (&[f32], &[f32]),
+        (mp, mt, bp, bt): (f64, f64, f64, f64),
+    ) {
+        let group = fitzpatrick_group(t.meta.skin_type);
+        let camera = if t.meta.camera_b.is_some() {
+            "PCA camera"
+        } else {
+            "database camera"
+        };
+        let (pbv, tbv): (Vec<f64>, Vec<f64>) = inside
+            .iter()
+            .map(|&k| (pb[k] as f64, t.fblood[k] as f64))
+            .unzip();
+        let affine = affine_rmse(&pbv, &tbv);
+        for (s, name) in self.subsets.iter_mut().zip(SUBSETS) {
+            if name != "all" && name != group && name != camera {
+                continue;
+            }
+            s.images += 1;
+            s.affine_rmse_sum += affine;
+            for &k in inside {
+                s.fmel.add(pm[k] as f64, t.fmel[k] as f64);
+                s.fblood.add(pb[k] as f64, t.fblood[k] as f64);
+                s.fmel_w.add(pm[k] as f64 - mp, t.fmel[k] as f64 - mt);
+                s.fblood_w.add(pb[k] as f64 - bp, t.fblood[k] as f64 - bt);
+            }
+        }
     }
 
     /// CCT error where the dominant true illuminant is daylight; b error for a PCA camera.
@@ -308,6 +421,13 @@ impl Scores {
                 .into_iter()
                 .filter(|g| g.1.count() > 1)
                 .map(|(name, a, b)| (name, a.mae(), a.pearson(), b.mae(), b.pearson(), a.count()))
+                .collect();
+            m.breakdown = self
+                .subsets
+                .iter()
+                .zip(SUBSETS)
+                .filter(|(s, _)| s.fmel.count() > 1)
+                .map(|(s, name)| s.finish(name))
                 .collect();
         }
         m.cct_mae_k = (self.cct_n > 0.0).then(|| self.cct_err / self.cct_n);

@@ -1,6 +1,6 @@
 //! Learning the decomposition: the encoder (`model`), albedo datasets (`data`), the training
 //! config (`config`), the loss (`loss`), the run's folder and checkpoints (`checkpoint`), the
-//! training loop (`train`), per-pixel and scene refinement (`refine`), scoring (`evaluate`),
+//! training loop (`train`), physics-only supervision (`teacher`), per-pixel and scene refinement (`refine`), scoring (`evaluate`),
 //! and the user-facing `decompose` and `export`.
 //!
 //! May import: the plumbing, `spectra`, `physics`, `scene`, `decoder`, `simulate`. Nothing in
@@ -15,4 +15,5 @@ pub mod export;
 pub mod loss;
 pub mod model;
 pub mod refine;
+pub mod teacher;
 pub mod train;

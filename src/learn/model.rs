@@ -39,6 +39,12 @@ pub struct ModelConfig {
     /// Joint refinement steps of the maps *and* each image's light and camera logits, run
     /// before `refine_steps` (`learn::refine::scene::refine_scene`; 0: the light and camera as predicted).
     pub refine_scene_steps: usize,
+    /// Width of the per-pixel branch (0: none, the paper's U-Net alone): 1×1 convolutions on
+    /// each pixel's optical density (−ln linear RGB), whose first layer is modulated (FiLM) by
+    /// the light and camera logits when the scene predicts them. Its logits are added to the
+    /// U-Net's fmel and fblood logits: the U-Net adds spatial context to a per-pixel inverse
+    /// of the decoder (taught first on random pixels: `OptimConfig::pixel_steps`).
+    pub pixel_hidden: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -57,6 +63,7 @@ impl Default for ModelConfig {
             input: EncoderInput::Linear,
             refine_steps: 0,
             refine_scene_steps: 0,
+            pixel_hidden: 0,
         }
     }
 }
@@ -69,6 +76,7 @@ impl ModelConfig {
             input: EncoderInput::Linear,
             refine_steps: 0,
             refine_scene_steps: 0,
+            pixel_hidden: 0,
         }
     }
 
@@ -108,6 +116,18 @@ impl ModelConfig {
             .map(|l| conv(f[l + 1] + f[l], f[l]))
             .collect();
         let bottleneck = *f.last().expect("validated");
+        let cond = usize::from(scene.light.mode == Mode::Predicted) * N_LIGHT_PARAMS
+            + usize::from(scene.camera.mode == Mode::Predicted) * N_CAMERA_PARAMS;
+        let pixel = (self.pixel_hidden > 0).then(|| {
+            let p = self.pixel_hidden;
+            let one = |i: usize, o: usize| Conv2dConfig::new([i, o], [1, 1]).init(device);
+            PixelBranch {
+                conv1: one(3, p),
+                conv2: one(p, p),
+                conv3: one(p, 2),
+                film: (cond > 0).then(|| LinearConfig::new(cond, 2 * p).init(device)),
+            }
+        });
         let head = |out: usize| Head {
             fc1: LinearConfig::new(bottleneck, self.head_hidden).init(device),
             fc2: LinearConfig::new(self.head_hidden, out).init(device),
@@ -116,8 +136,17 @@ impl ModelConfig {
             down,
             up,
             pool: MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init(),
-            out: Conv2dConfig::new([f[0], maps], [1, 1]).init(device),
+            // With a per-pixel branch, the U-Net's logits start at zero: the sum starts at the
+            // branch's inverse and the U-Net learns what context adds.
+            out: if pixel.is_some() {
+                Conv2dConfig::new([f[0], maps], [1, 1])
+                    .with_initializer(burn::nn::Initializer::Zeros)
+                    .init(device)
+            } else {
+                Conv2dConfig::new([f[0], maps], [1, 1]).init(device)
+            },
             log_input: self.input == EncoderInput::Log,
+            pixel,
             light: (scene.light.mode == Mode::Predicted).then(|| head(N_LIGHT_PARAMS)),
             camera: (scene.camera.mode == Mode::Predicted).then(|| head(N_CAMERA_PARAMS)),
         }
@@ -167,6 +196,42 @@ impl Head {
     }
 }
 
+/// The per-pixel branch (`ModelConfig::pixel_hidden`): optical density → 1×1 conv → FiLM →
+/// ReLU → 1×1 conv → ReLU → 1×1 conv to the two map logits.
+#[derive(Module, Debug)]
+pub struct PixelBranch {
+    conv1: Conv2d,
+    conv2: Conv2d,
+    conv3: Conv2d,
+    /// Scale and shift of the first layer from the light and camera logits: [N, 2·hidden].
+    film: Option<Linear>,
+}
+
+impl PixelBranch {
+    /// `x`: linear RGB [N, 3, H, W]; `cond`: the light and camera logits [N, K] (those the
+    /// scene predicts). Returns the two map logits [N, 2, H, W].
+    pub fn forward(&self, x: Tensor<4>, cond: Option<Tensor<2>>) -> Tensor<4> {
+        // Optical density, floored where the input is black (masked pixels): bounded inputs.
+        let od = x.clamp_min(1e-4).log().neg();
+        let mut h = self.conv1.forward(od);
+        if let (Some(film), Some(cond)) = (&self.film, cond) {
+            let [n, p, _, _] = h.dims();
+            let code = film.forward(cond);
+            let gamma = code.clone().narrow(1, 0, p).reshape([n, p, 1, 1]);
+            let beta = code.narrow(1, p, p).reshape([n, p, 1, 1]);
+            h = h.clone() + h * gamma + beta;
+        }
+        let h = relu(self.conv2.forward(relu(h)));
+        self.conv3.forward(h)
+    }
+}
+
+/// The per-pixel branch's condition: the light and camera logits side by side.
+pub fn condition(light: &Option<Tensor<2>>, camera: &Option<Tensor<2>>) -> Option<Tensor<2>> {
+    let parts: Vec<Tensor<2>> = light.iter().chain(camera.iter()).cloned().collect();
+    (!parts.is_empty()).then(|| Tensor::cat(parts, 1))
+}
+
 #[derive(Module, Debug)]
 pub struct UNet {
     down: Vec<DoubleConv>,
@@ -174,6 +239,7 @@ pub struct UNet {
     pool: MaxPool2d,
     out: Conv2d,
     log_input: bool,
+    pixel: Option<PixelBranch>,
     light: Option<Head>,
     camera: Option<Head>,
 }
@@ -205,6 +271,7 @@ impl EncoderOutput {
 impl UNet {
     /// `x`: linear RGB albedo [N, 3, H, W] (masked pixels zero).
     pub fn forward(&self, x: Tensor<4>) -> EncoderOutput {
+        let pixel_input = self.pixel.as_ref().map(|_| x.clone());
         let mut skips = Vec::with_capacity(self.down.len());
         let mut h = if self.log_input {
             x.clamp_min(1e-4).log()
@@ -232,10 +299,31 @@ impl UNet {
             );
             h = block.forward(Tensor::cat(vec![upsampled, skip], 1));
         }
-        EncoderOutput {
-            maps: self.out.forward(h),
-            light_logits: self.light.as_ref().map(|head| head.forward(pooled.clone())),
-            camera_logits: self.camera.as_ref().map(|head| head.forward(pooled)),
+        let mut maps = self.out.forward(h);
+        let light_logits = self.light.as_ref().map(|head| head.forward(pooled.clone()));
+        let camera_logits = self.camera.as_ref().map(|head| head.forward(pooled));
+        if let (Some(branch), Some(x)) = (&self.pixel, pixel_input) {
+            let add = branch.forward(x, condition(&light_logits, &camera_logits));
+            let [n, c, hh, ww] = maps.dims();
+            let add = if c > 2 {
+                Tensor::cat(
+                    vec![add, Tensor::zeros([n, c - 2, hh, ww], &maps.device())],
+                    1,
+                )
+            } else {
+                add
+            };
+            maps = maps + add;
         }
+        EncoderOutput {
+            maps,
+            light_logits,
+            camera_logits,
+        }
+    }
+
+    /// The per-pixel branch, when the model has one.
+    pub fn pixel_branch(&self) -> Option<&PixelBranch> {
+        self.pixel.as_ref()
     }
 }

@@ -24,6 +24,7 @@ use crate::learn::export::export;
 use crate::learn::loss::{gauss_newton_term, loss, param_truth_term, truth_term};
 use crate::learn::model::UNet;
 use crate::learn::refine::Steps;
+use crate::learn::teacher::{lesson, lesson_term, pixel_lesson, pixel_term};
 use crate::simulate::Simulator;
 
 /// Options of `biofacenet train`.
@@ -126,7 +127,11 @@ fn resume_from(
     Ok((model, record, state))
 }
 
-/// The loss of one training batch: the configured terms summed.
+/// The loss of one training batch: the configured terms summed. In the first
+/// `physics_epochs` epochs, a lesson's loss alone (`learn::teacher`, shaped by the batch's
+/// masks, drawn from stream `stream` of the seed); later the paper's loss, plus
+/// `w_physics` × a lesson's loss.
+#[allow(clippy::too_many_arguments)]
 fn batch_loss(
     cfg: &TrainConfig,
     model: &UNet,
@@ -134,12 +139,28 @@ fn batch_loss(
     data: &Dataset,
     batch: &[usize],
     device: &Device,
+    epoch: usize,
+    stream: u64,
 ) -> Result<Tensor<1>> {
     let (x, mask) = data.batch(batch, device);
+    let t = &cfg.train;
+    let lesson_loss = |mask: Tensor<4>| -> Result<Tensor<1>> {
+        let lesson = lesson(decoder, mask, cfg.seed, stream)?;
+        Ok(lesson_term(&model.forward(lesson.x.clone()), &lesson))
+    };
+    if epoch <= t.physics_epochs {
+        return lesson_loss(mask);
+    }
     let enc = model.forward(x.clone());
     let dec = decoder.forward(enc.decoder_input())?;
-    let t = &cfg.train;
     let mut total = loss(t, &dec, x.clone(), mask.clone()).total;
+    if t.w_physics > 0.0 {
+        total = total + lesson_loss(mask.clone())?.mul_scalar(t.w_physics);
+    }
+    if let (true, Some(branch)) = (t.w_pixel > 0.0, model.pixel_branch()) {
+        let lesson = pixel_lesson(decoder, cfg.seed, (t.pixel_steps as u64) + stream, device)?;
+        total = total + pixel_term(branch, &lesson).mul_scalar(t.w_pixel);
+    }
     if t.w_gauss_newton > 0.0 {
         let gn = gauss_newton_term(decoder, &enc, &dec, x, mask.clone())?;
         total = total + gn.mul_scalar(t.w_gauss_newton);
@@ -158,6 +179,59 @@ fn batch_loss(
         }
     }
     Ok(total)
+}
+
+/// Teach the per-pixel branch alone (`OptimConfig::pixel_steps` steps of pixel lessons, its
+/// own Adam, the learning rate `pixel_lr` decayed by a cosine to 1 %); the rest of the model
+/// is untouched.
+fn teach_pixels(
+    cfg: &TrainConfig,
+    paths: &RunPaths,
+    model: UNet,
+    decoder: &Decoder,
+    device: &Device,
+    progress: bool,
+) -> Result<UNet> {
+    let t = &cfg.train;
+    if t.pixel_steps == 0 || model.pixel_branch().is_none() {
+        return Ok(model);
+    }
+    let started = std::time::Instant::now();
+    let mut losses = Vec::new();
+    let mut optim = AdamConfig::new().with_epsilon(t.adam_epsilon as f32).init();
+    let bar = crate::progress::bar(t.pixel_steps as u64, "pixel lessons", progress);
+    let mut model = model;
+    for step in 0..t.pixel_steps {
+        let lesson = pixel_lesson(decoder, cfg.seed, step as u64, device)?;
+        let branch = model.pixel_branch().expect("checked above");
+        let term = pixel_term(branch, &lesson);
+        let value = to_vec(term.clone())[0] as f64;
+        if !value.is_finite() {
+            return Err(Error::Diverged(format!(
+                "training diverged: pixel lesson loss is {value} at step {}",
+                step + 1
+            )));
+        }
+        let grads = GradientsParams::from_grads(term.backward(), &model);
+        // Cosine decay to 1 % over the lessons: a fast start, then the precision a
+        // small step size gives.
+        let lr0 = if t.pixel_lr > 0.0 { t.pixel_lr } else { t.lr };
+        let frac = step as f64 / t.pixel_steps as f64;
+        let lr = lr0 * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos()));
+        model = optim.step(lr, model, grads);
+        if step == 0 || (step + 1) % 100 == 0 {
+            losses.push((step + 1, value));
+        }
+        bar.set_message(format!("loss {value:.5}"));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    write_json(
+        &paths.root.join("pixel_lessons.json"),
+        &serde_json::json!({ "steps": t.pixel_steps, "loss_at_step": losses,
+                             "seconds": started.elapsed().as_secs_f64() }),
+    )?;
+    Ok(model)
 }
 
 /// What an epoch's optimisation steps need.
@@ -184,6 +258,7 @@ impl EpochSteps<'_> {
         let t = &self.cfg.train;
         let mut train_loss = 0.0;
         for (step, batch) in order.chunks(t.batch_size).enumerate() {
+            let global = (epoch - 1) * self.steps_per_epoch + step;
             let total = batch_loss(
                 self.cfg,
                 &model,
@@ -191,6 +266,8 @@ impl EpochSteps<'_> {
                 self.data,
                 batch,
                 self.device,
+                epoch,
+                global as u64,
             )?;
             let value = to_vec(total.clone())[0] as f64;
             if !value.is_finite() {
@@ -201,7 +278,6 @@ impl EpochSteps<'_> {
             }
             train_loss += value * batch.len() as f64;
             let grads = GradientsParams::from_grads(total.backward(), &model);
-            let global = (epoch - 1) * self.steps_per_epoch + step;
             model = optim.step(
                 t.lr_at(global, t.epochs * self.steps_per_epoch),
                 model,
@@ -331,7 +407,8 @@ pub fn train(opts: &TrainOptions) -> Result<Metrics> {
         (model, optim.load_record(record), state)
     } else {
         write_run_json(opts, &paths, &cfg, train_idx.len(), val_idx.len())?;
-        (fresh, optim, CheckpointState::default())
+        let taught = teach_pixels(&cfg, &paths, fresh, &decoder, &device, opts.progress)?;
+        (taught, optim, CheckpointState::default())
     };
 
     let mut last = Metrics::default();
