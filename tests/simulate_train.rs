@@ -433,7 +433,12 @@ fn config_errors_name_the_key() {
 
 #[test]
 fn shipped_configs_parse() {
-    for name in ["default.toml", "paper.toml", "calibrated.toml"] {
+    for name in [
+        "default.toml",
+        "paper.toml",
+        "calibrated.toml",
+        "unet_only.toml",
+    ] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("configs")
             .join(name);

@@ -237,7 +237,7 @@ mod tests {
         assert!(xa.iter().all(|v| v.is_finite() && *v >= 0.0));
         assert_eq!(xa[5], 0.0, "masked pixel");
         let u = crate::decoder::to_vec(a.truth.u_blood);
-        assert!(u.iter().all(|&v| (U_MIN..=1.0).contains(&v)));
+        assert!(u.iter().all(|&v| (U_MIN as f32..=1.0).contains(&v)));
         assert!(a.truth.light_logits.is_some() && a.truth.camera_logits.is_some());
     }
 }
