@@ -92,6 +92,37 @@ fn draw_camera(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
         .collect()
 }
 
+/// The lesson of maps `u_mel`, `u_blood` [N, H, W]: the light and camera the scene predicts
+/// drawn from `rng` (light first), decoded, masked.
+fn teach(
+    decoder: &Decoder,
+    rng: &mut ChaCha8Rng,
+    (u_mel, u_blood): (Tensor<3>, Tensor<3>),
+    mask: Tensor<4>,
+) -> Result<Lesson> {
+    let n = mask.dims()[0];
+    let device: Device = mask.device();
+    let scene = &decoder.scene;
+    let light_logits = (scene.light.mode == Mode::Predicted).then(|| {
+        Tensor::<2>::from_data(
+            TensorData::new(draw_light(rng, n), [n, N_LIGHT_PARAMS]),
+            &device,
+        )
+    });
+    let camera_logits = (scene.camera.mode == Mode::Predicted)
+        .then(|| Tensor::<2>::from_data(TensorData::new(draw_camera(rng, n), [n, 2]), &device));
+    let truth = DecoderInput {
+        u_mel,
+        u_blood,
+        light_logits,
+        camera_logits,
+        shading: None,
+        specular: None,
+    };
+    let x = decoder.forward(truth.clone())?.linear_srgb.detach() * mask.clone();
+    Ok(Lesson { x, mask, truth })
+}
+
 /// Draw and decode a batch shaped like `mask` ([N, 1, H, W]), from stream `stream` of `seed`.
 pub fn lesson(decoder: &Decoder, mask: Tensor<4>, seed: u64, stream: u64) -> Result<Lesson> {
     let [n, _, h, w] = mask.dims();
@@ -103,26 +134,7 @@ pub fn lesson(decoder: &Decoder, mask: Tensor<4>, seed: u64, stream: u64) -> Res
     };
     let u_mel = maps(&mut rng);
     let u_blood = maps(&mut rng);
-    let scene = &decoder.scene;
-    let light_logits = (scene.light.mode == Mode::Predicted).then(|| {
-        Tensor::<2>::from_data(
-            TensorData::new(draw_light(&mut rng, n), [n, N_LIGHT_PARAMS]),
-            &device,
-        )
-    });
-    let camera_logits = (scene.camera.mode == Mode::Predicted).then(|| {
-        Tensor::<2>::from_data(TensorData::new(draw_camera(&mut rng, n), [n, 2]), &device)
-    });
-    let truth = DecoderInput {
-        u_mel,
-        u_blood,
-        light_logits,
-        camera_logits,
-        shading: None,
-        specular: None,
-    };
-    let x = decoder.forward(truth.clone())?.linear_srgb.detach() * mask.clone();
-    Ok(Lesson { x, mask, truth })
+    teach(decoder, &mut rng, (u_mel, u_blood), mask)
 }
 
 /// Images and pixels a side of a pixel lesson.
@@ -143,26 +155,8 @@ pub fn pixel_lesson(decoder: &Decoder, seed: u64, stream: u64, device: &Device) 
     };
     let u_mel = uniform(&mut rng);
     let u_blood = uniform(&mut rng);
-    let scene = &decoder.scene;
-    let light_logits = (scene.light.mode == Mode::Predicted).then(|| {
-        Tensor::<2>::from_data(
-            TensorData::new(draw_light(&mut rng, n), [n, N_LIGHT_PARAMS]),
-            device,
-        )
-    });
-    let camera_logits = (scene.camera.mode == Mode::Predicted)
-        .then(|| Tensor::<2>::from_data(TensorData::new(draw_camera(&mut rng, n), [n, 2]), device));
-    let truth = DecoderInput {
-        u_mel,
-        u_blood,
-        light_logits,
-        camera_logits,
-        shading: None,
-        specular: None,
-    };
-    let x = decoder.forward(truth.clone())?.linear_srgb.detach();
     let mask = Tensor::<4>::ones([n, 1, side, side], device);
-    Ok(Lesson { x, mask, truth })
+    teach(decoder, &mut rng, (u_mel, u_blood), mask)
 }
 
 /// The per-pixel branch's mean squared table-coordinate error on a pixel lesson, conditioned
