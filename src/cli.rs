@@ -104,16 +104,8 @@ pub struct EvaluateArgs {
     /// Use the last checkpoint instead of the best one.
     #[arg(long)]
     pub last: bool,
-    /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
-    #[arg(long)]
-    pub refine: Option<usize>,
-    /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
-    #[arg(long)]
-    pub refine_scene: Option<usize>,
-    /// Decode under this scene TOML instead of the run's (e.g. a fixed, calibrated light
-    /// and camera; the encoder's predictions for what it fixes are dropped).
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub decode: DecodeArgs,
 }
 
 #[derive(Args, Debug)]
@@ -128,14 +120,21 @@ pub struct DecomposeArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub decode: DecodeArgs,
+}
+
+/// How `evaluate` and `decompose` decode a run's predictions.
+#[derive(Args, Debug)]
+pub struct DecodeArgs {
     /// Per-pixel refinement steps (default: the run's `model.refine_steps`).
     #[arg(long)]
     pub refine: Option<usize>,
     /// Joint map + light + camera refinement steps (default: `model.refine_scene_steps`).
     #[arg(long)]
     pub refine_scene: Option<usize>,
-    /// Decode under this scene TOML instead of the run's (a calibrated capture's fixed light
-    /// and camera replace the encoder's predictions for them).
+    /// Decode under this scene TOML instead of the run's (e.g. a calibrated capture's fixed
+    /// light and camera; the encoder's predictions for what it fixes are dropped).
     #[arg(long)]
     pub scene: Option<PathBuf>,
 }
@@ -444,11 +443,12 @@ fn train(a: TrainArgs, backend: Backend) -> Result<()> {
 }
 
 fn evaluate(a: EvaluateArgs, backend: Backend) -> Result<()> {
+    let d = a.decode;
     let opts = crate::learn::evaluate::EvalOptions {
         last: a.last,
-        refine: a.refine,
-        refine_scene: a.refine_scene,
-        scene: a.scene.as_deref().map(Scene::load).transpose()?,
+        refine: d.refine,
+        refine_scene: d.refine_scene,
+        scene: d.scene.as_deref().map(Scene::load).transpose()?,
     };
     let m = crate::learn::evaluate::evaluate_run(&a.checkpoint, &a.data, &opts, backend)?;
     print_json(&to_json(&m)?)
@@ -461,9 +461,9 @@ fn decompose(a: DecomposeArgs, backend: Backend) -> Result<()> {
         &a.out,
         a.force,
         crate::learn::decompose::Overrides {
-            maps: a.refine,
-            scene_steps: a.refine_scene,
-            scene: a.scene.as_deref().map(Scene::load).transpose()?,
+            maps: a.decode.refine,
+            scene_steps: a.decode.refine_scene,
+            scene: a.decode.scene.as_deref().map(Scene::load).transpose()?,
         },
         backend,
         is_tty(),
