@@ -338,6 +338,18 @@ fn blind_start(
         shading: None,
         specular: None,
     });
-    let found = search_scene(decoder, input, target.clone(), mask.clone())?;
+    let found = search_scene(
+        decoder,
+        input,
+        target.clone(),
+        mask.clone(),
+        // The search as the README's table measured it: every pixel, 8 map steps per start.
+        biofacenet::learn::refine::Search {
+            map_steps: 8,
+            keep: 4,
+            joint_steps: 8,
+            stride: 1,
+        },
+    )?;
     Ok(refine_scene(decoder, found, target.clone(), mask.clone(), 30)?.0)
 }

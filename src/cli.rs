@@ -68,6 +68,10 @@ pub struct SimulateArgs {
     /// Replace an existing output folder.
     #[arg(long)]
     pub force: bool,
+    /// Where the face lies in the UV map: `flat` (an ellipse filling it, the training sets'
+    /// layout) or `mesh` (the face mesh's UV layout, for videos rendered on the mesh).
+    #[arg(long, value_enum, default_value_t = crate::simulate::Layout::Flat)]
+    pub layout: crate::simulate::Layout,
 }
 
 #[derive(Args, Debug)]
@@ -193,6 +197,9 @@ pub struct SynthesizeArgs {
     /// Also write video.npy (float32 T×H×W×3).
     #[arg(long)]
     pub npy: bool,
+    /// Also write video.mkv: the frames as lossless FFV1 (needs ffmpeg on PATH).
+    #[arg(long)]
+    pub encode: bool,
     /// `auto`/`table`: RGB lookup table; `full`: spectral decode per pixel.
     #[arg(long, value_enum, default_value_t = crate::video::synthesize::plan::RenderPath::Auto)]
     pub path: crate::video::synthesize::plan::RenderPath,
@@ -399,6 +406,7 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         seed: a.seed,
         force: a.force,
         progress: is_tty(),
+        layout: a.layout,
     };
     let truths = crate::simulate::simulate(&a.out, &scene, &opts)?;
     eprintln!("wrote {} samples to {}", truths.len(), a.out.display());
@@ -525,6 +533,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         modulation,
         bits: a.bits,
         npy: a.npy,
+        encode: a.encode,
         path: a.path,
         table_size: a.table_size,
     }])
@@ -620,6 +629,21 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
             let rows = video::pulse_round_trip(quick, a.checkpoint.as_deref())?;
             print!("{}", video::pulse_markdown(&rows));
         }
+        "face-pulse" => {
+            let (rows, took) = crate::bench::face::face_pulse(if quick { 20.0 } else { 60.0 })?;
+            print!("{}", crate::bench::face::face_pulse_markdown(&rows));
+            eprintln!("12 videos synthesized and read back in {took:.1} s");
+        }
+        "face-speed" => {
+            print!(
+                "{}",
+                crate::bench::face::face_speed(if quick { 300 } else { 2100 })?
+            );
+        }
+        "contact-sheet" => {
+            let path = crate::bench::face::contact_sheet(&a.out)?;
+            eprintln!("wrote {}", path.display());
+        }
         "lut" => {
             let rows = decoder::lut_vs_analytic(backend, quick)?;
             print!("{}", decoder::lut_table_markdown(&rows));
@@ -644,7 +668,7 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
             return Err(Error::invalid(
                 "only",
                 format!(
-                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse` or `curves`, got `{other}`"
+                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
                 ),
             ));
         }

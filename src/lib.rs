@@ -3,9 +3,10 @@
 //! The modules follow the data, and imports run downhill only (a module may use those above
 //! it in this list, never those below; `tests/layout.rs` checks it):
 //!
-//! - `error`, `io`, `progress`, `backend`: plumbing every stage may use.
+//! - `error`, `io`, `progress`, `backend`, `random`: plumbing every stage may use.
 //! - `spectra`: the spectral tables, grids and resampling.
 //! - `physics`: the f64 scalar references (skin, light, camera, image formation).
+//! - `render`: faces on a mesh: rasteriser, SH shading, head pose (geometry only).
 //! - `scene`, `decoder`: which stages run; the tensor decoder built from a scene.
 //! - `simulate`: synthetic albedos with exact ground truth (the physics, rendered finer).
 //! - `inspect`: the physics, one piece at a time, as JSON.
@@ -18,10 +19,12 @@ pub mod backend;
 pub mod error;
 pub mod io;
 pub mod progress;
+pub mod random;
 
 pub mod decoder;
 pub mod inspect;
 pub mod physics;
+pub mod render;
 pub mod scene;
 pub mod simulate;
 pub mod spectra;

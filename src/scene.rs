@@ -98,6 +98,8 @@ pub struct Scene {
     pub camera: CameraSpec,
     /// Video effects for `synthesize`; each runs only when its table is present.
     pub video: VideoEffects,
+    /// `synthesize` renders the face on a mesh (absent: the UV map itself, as before).
+    pub render: Option<crate::render::spec::RenderSpec>,
 }
 
 /// `[video]`: the effects a synthesized video has. Absent tables cost nothing.
@@ -281,7 +283,17 @@ impl Scene {
         }
         self.fixed_light()?;
         self.fixed_camera()?;
-        self.video.validate()
+        self.video.validate()?;
+        if let Some(r) = &self.render {
+            r.validate()?;
+            if self.video.motion.is_some() {
+                return Err(Error::invalid(
+                    "video.motion",
+                    "no [video.motion] with [render] (it moves the UV map; use [render.motion])",
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The fixed illuminant, or `None` when the light is predicted.

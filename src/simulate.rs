@@ -75,13 +75,7 @@ pub struct Sample {
     pub mask: Vec<bool>,
 }
 
-/// Normal(0, 1) by Box–Muller.
-/// A standard normal draw (Box–Muller), the one every seeded stream in the crate uses.
-pub fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(1e-300);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
+pub use crate::random::normal;
 
 /// A smooth random field with unit-order amplitude: a sum of low-frequency plane waves.
 struct LowFreq {
@@ -122,17 +116,63 @@ pub fn render_step(decoder_step_nm: u32) -> u32 {
     }
 }
 
+/// Where a sample's face lies in the UV map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// An ellipse filling the map (the training sets' layout).
+    #[default]
+    Flat,
+    /// The embedded face mesh's UV layout: skin where its triangles are, cheeks, lips and eyes
+    /// at its landmarks, so a render on the mesh puts them where they belong.
+    Mesh,
+}
+
+/// The mesh layout's parts, in UV (v downward; `data/mesh/README.md`'s landmark table):
+/// cheek centres (landmarks 205 / 425), the lips' centre between landmarks 0 and 17 and their
+/// half-width to the mouth corners (61 / 291), each eye's centre between its corners
+/// (33 / 133, 362 / 263) with half-sizes.
+const MESH_CHEEKS: [(f64, f64); 2] = [(0.320, 0.571), (0.680, 0.571)];
+const MESH_LIPS: (f64, f64, f64, f64) = (0.5, 0.695, 0.118, 0.042);
+const MESH_MOUTH_OPENING: (f64, f64, f64, f64) = (0.5, 0.695, 0.095, 0.008);
+const MESH_EYES: [(f64, f64, f64, f64); 2] =
+    [(0.350, 0.382, 0.075, 0.028), (0.650, 0.382, 0.075, 0.028)];
+
+/// The UV texels the embedded mesh covers, `size`² (the mesh UV triangles rasterised).
+fn mesh_uv_cover(size: usize) -> Result<Vec<bool>> {
+    use crate::render::raster::{NONE, Projected, rasterize};
+    let mesh = crate::render::mesh::Mesh::canonical()?;
+    let n = size as f64;
+    let verts: Vec<Projected> = mesh
+        .uvs
+        .iter()
+        .map(|t| Projected {
+            x: t[0] * n,
+            y: t[1] * n,
+            depth: 1.0,
+        })
+        .collect();
+    let f = rasterize(&verts, &mesh.uv_tris, size, false);
+    Ok(f.tri.iter().map(|&t| t != NONE).collect())
+}
+
 /// Everything that stays fixed across samples.
 pub struct Simulator {
     pub size: usize,
     pub scene: Scene,
     pub grid: Grid,
+    /// The face's UV layout and, for the mesh layout, the texels its triangles cover.
+    pub layout: Layout,
+    mesh_cover: Option<Vec<bool>>,
     skin: SkinModel,
     light: LightBasis,
     db: CameraDatabase,
     pca: CameraPca,
     cmf: Rgb<Vec<f64>>,
 }
+
+/// A light spectrum, camera sensitivities and the camera-to-sRGB matrix.
+type LightCamera = (Vec<f64>, Rgb<Vec<f64>>, [[f64; 3]; 3]);
 
 /// A drawn camera: PCA weights b (or None), a database camera's name (or None), sensitivities.
 type CameraDraw = (Option<[f64; 2]>, Option<String>, Rgb<Vec<f64>>);
@@ -156,7 +196,37 @@ impl Simulator {
             cmf: camera::cmf_on_grid(&grid)?,
             db,
             grid,
+            layout: Layout::Flat,
+            mesh_cover: None,
         })
+    }
+
+    /// The same simulator with the face in `layout`.
+    pub fn with_layout(mut self, layout: Layout) -> Result<Self> {
+        self.mesh_cover = match layout {
+            Layout::Flat => None,
+            Layout::Mesh => Some(mesh_uv_cover(self.size)?),
+        };
+        self.layout = layout;
+        Ok(self)
+    }
+
+    /// Whether texel (x, y) (UV units) is skin, and the cheek, lip centres for the layout.
+    fn skin_at(&self, k: usize, x: f64, y: f64, face: (f64, f64, f64, f64), eye_y: f64) -> bool {
+        let inside_ell = |(cx, cy, rx, ry): (f64, f64, f64, f64)| {
+            ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) <= 1.0
+        };
+        match &self.mesh_cover {
+            Some(cover) => {
+                cover[k]
+                    && !MESH_EYES.iter().any(|&e| inside_ell(e))
+                    && !inside_ell(MESH_MOUTH_OPENING)
+            }
+            None => {
+                let eye = |ex: f64| ((x - ex) / 0.07).powi(2) + ((y - eye_y) / 0.035).powi(2) < 1.0;
+                inside_ell(face) && !eye(0.34) && !eye(0.66)
+            }
+        }
     }
 
     /// Sample `index` of the dataset with `seed` (independent ChaCha stream per sample).
@@ -222,14 +292,16 @@ impl Simulator {
                     m += a * gauss(x - fx, y - fy, s);
                 }
                 let mut b = fblood_base * (0.15 * flush.at(x, y)).exp();
-                b += cheeks * (gauss(x - 0.3, y - 0.62, 0.09) + gauss(x - 0.7, y - 0.62, 0.09));
-                b += lips * (-(((x - 0.5) / 0.12).powi(2) + ((y - 0.8) / 0.035).powi(2))).exp();
+                let ([(c0x, c0y), (c1x, c1y)], (lx, ly, lrx, lry)) = match self.layout {
+                    Layout::Flat => ([(0.3, 0.62), (0.7, 0.62)], (0.5, 0.8, 0.12, 0.035)),
+                    Layout::Mesh => (MESH_CHEEKS, MESH_LIPS),
+                };
+                b += cheeks * (gauss(x - c0x, y - c0y, 0.09) + gauss(x - c1x, y - c1y, 0.09));
+                b += lips * (-(((x - lx) / lrx).powi(2) + ((y - ly) / lry).powi(2))).exp();
                 let (m, b) = (m.clamp(0.001, 0.42), b.clamp(0.002, FBLOOD_MAX - 0.001));
                 fmel[k] = m as f32;
                 fblood[k] = b as f32;
-                let inside = ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) <= 1.0;
-                let eye = |ex: f64| ((x - ex) / 0.07).powi(2) + ((y - eye_y) / 0.035).powi(2) < 1.0;
-                mask[k] = inside && !eye(0.34) && !eye(0.66);
+                mask[k] = self.skin_at(k, x, y, (cx, cy, rx, ry), eye_y);
                 if mask[k] {
                     let p = render_pixel(&self.skin.reflectance(m, b), &e, &s, &t);
                     linear_rgb[k * 3..k * 3 + 3].copy_from_slice(&p.linear_srgb);
@@ -332,6 +404,80 @@ impl Simulator {
     }
 }
 
+impl Simulator {
+    /// The light spectrum, camera sensitivities and camera-to-sRGB matrix a truth record names.
+    fn truth_light_camera(&self, t: &Truth) -> Result<LightCamera> {
+        let w: [f64; N_ILLUMINANTS] = t.light_weights.clone().try_into().map_err(|_| {
+            Error::invalid(
+                "light_weights",
+                format!("{N_ILLUMINANTS} mixture weights in {}", t.id),
+            )
+        })?;
+        let e = self.light.mixture(&w, t.cct_k);
+        let s = match (&t.camera_b, &t.camera_name) {
+            (Some(b), _) => self.pca.sensitivities(*b, &self.grid),
+            (None, Some(name)) => {
+                camera::named_sensitivities(&self.db, self.db.find(name)?, &self.grid, true)
+            }
+            (None, None) => {
+                return Err(Error::invalid(
+                    "camera",
+                    format!("camera_b or camera_name in {}", t.id),
+                ));
+            }
+        };
+        let t_mat = camera::t_matrix(&s, &self.cmf)?;
+        Ok((e, s, t_mat))
+    }
+
+    /// How many of `sample`'s skin pixels show a change in their blood: scaling the pixel's
+    /// fblood by `factor` under the sample's own light and camera changes its sRGB colour by
+    /// more than one 8-bit code in some channel. Returns (such pixels, skin pixels).
+    pub fn blood_visible(&self, sample: &Sample, factor: f64) -> Result<(usize, usize)> {
+        let (e, s, t) = self.truth_light_camera(&sample.truth)?;
+        let (mut visible, mut skin) = (0, 0);
+        for k in (0..sample.mask.len()).filter(|&k| sample.mask[k]) {
+            skin += 1;
+            let (m, b) = (sample.fmel[k] as f64, sample.fblood[k] as f64);
+            let other = render_pixel(&self.skin.reflectance(m, b * factor), &e, &s, &t);
+            let code = |v: f64| 255.0 * linear_to_srgb(v);
+            let changed = (0..3).any(|c| {
+                (code(sample.linear_rgb[k * 3 + c]) - code(other.linear_srgb[c])).abs() > 1.0
+            });
+            visible += changed as usize;
+        }
+        Ok((visible, skin))
+    }
+}
+
+/// The seed, scene, size and layout a simulated set was made with (its `manifest.json`), or
+/// None for a folder `simulate` did not write.
+pub fn manifest_seed_scene(dir: &Path) -> Result<Option<(u64, Scene, usize, Layout)>> {
+    let path = dir.join("manifest.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::input(&path, format!("a JSON manifest ({e})")))?;
+    if v["command"] != "simulate" {
+        return Ok(None);
+    }
+    let field = |name: &str| Error::input(&path, format!("a simulate manifest with `{name}`"));
+    let seed = v["options"]["seed"]
+        .as_u64()
+        .ok_or_else(|| field("options.seed"))?;
+    let size = v["options"]["size"]
+        .as_u64()
+        .ok_or_else(|| field("options.size"))? as usize;
+    let scene: Scene = serde_json::from_value(v["scene"].clone()).map_err(|_| field("scene"))?;
+    let layout: Layout = match v["options"].get("layout") {
+        Some(l) => serde_json::from_value(l.clone()).map_err(|_| field("options.layout"))?,
+        None => Layout::Flat,
+    };
+    Ok(Some((seed, scene, size, layout)))
+}
+
 /// 16-bit sRGB-encoded RGB PNG bytes of linear values [H·W·3].
 pub fn encode_png16(linear_rgb: &[f64], size: usize) -> Result<Vec<u8>> {
     let data: Vec<u16> = linear_rgb
@@ -368,6 +514,8 @@ pub struct SimulateOptions {
     pub seed: u64,
     pub force: bool,
     pub progress: bool,
+    /// The face's UV layout (`flat` unless said).
+    pub layout: Layout,
 }
 
 /// Write a simulated dataset to `out` (built aside and moved into place when complete).
@@ -375,7 +523,7 @@ pub fn simulate(out: &Path, scene: &Scene, opts: &SimulateOptions) -> Result<Vec
     if opts.count == 0 {
         return Err(Error::invalid("count", "at least 1 sample"));
     }
-    let sim = Simulator::new(opts.size, scene)?;
+    let sim = Simulator::new(opts.size, scene)?.with_layout(opts.layout)?;
     let staged = StagedDir::new(out, opts.force)?;
     let root = staged.path().to_path_buf();
     for sub in ["albedo", "truth", "mask"] {

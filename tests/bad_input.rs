@@ -236,6 +236,30 @@ fn bad_input_is_refused_clearly_and_leaves_nothing() {
     let misspelt = write(&f, "misspelt.toml", "[spectral]\nstepnm = 10\n");
     let step7 = write(&f, "step7.toml", "[spectral]\nstep_nm = 7\n");
     let bits = write(&f, "bits.toml", "[video]\nquantize_bits = 12\n");
+    let render_size = write(&f, "render_size.toml", "[render]\nsize = 4\n");
+    let render_sh = write(&f, "render_sh.toml", "[render]\nsh = \"sunset\"\n");
+    let render_motion = write(
+        &f,
+        "render_motion.toml",
+        "[render]\n[render.motion]\nstep_deg = -1.0\n",
+    );
+    let render_and_uv_motion = write(&f, "render_uv.toml", "[render]\n[video.motion]\n");
+    let no_uv_obj = write(&f, "no_uv.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let nan_obj = write(
+        &f,
+        "nan.obj",
+        "v 0 0 0\nv 1 nan 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\n",
+    );
+    let index_obj = write(
+        &f,
+        "index.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 9/1\n",
+    );
+    let mesh_scene =
+        |name: &str, obj: &str| write(&f, name, &format!("[render]\nmesh = {obj:?}\n"));
+    let no_uv = mesh_scene("mesh_no_uv.toml", &no_uv_obj);
+    let nan_mesh = mesh_scene("mesh_nan.toml", &nan_obj);
+    let index_mesh = mesh_scene("mesh_index.toml", &index_obj);
     let epoch = write(&f, "epoch.toml", "[train]\nepoch = 3\n");
     let tiny2 = write(&f, "tiny2.toml", &TINY.replace("epochs = 1", "epochs = 2"));
     let lr = write(&f, "lr.toml", "[train]\nlr = -1\n");
@@ -735,6 +759,132 @@ fn bad_input_is_refused_clearly_and_leaves_nothing() {
             ],
             &["quantize_bits", "8 or 16"],
             &[&o("p12")],
+        ),
+        case(
+            "render size out of range",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &render_size,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r1"),
+            ],
+            &["render.size", "16..=1024"],
+            &[&o("r1")],
+        ),
+        case(
+            "render unknown SH preset",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &render_sh,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r2"),
+            ],
+            &["render.sh", "sunset"],
+            &[&o("r2")],
+        ),
+        case(
+            "render negative motion step",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &render_motion,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r3"),
+            ],
+            &["render.motion"],
+            &[&o("r3")],
+        ),
+        case(
+            "render with UV-map motion",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &render_and_uv_motion,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r4"),
+            ],
+            &["video.motion", "[render.motion]"],
+            &[&o("r4")],
+        ),
+        case(
+            "mesh without UVs",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &no_uv,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r5"),
+            ],
+            &["no_uv.obj", "texture coordinates"],
+            &[&o("r5")],
+        ),
+        case(
+            "mesh with a NaN position",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &nan_mesh,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r6"),
+            ],
+            &["nan.obj", "line 2", "finite"],
+            &[&o("r6")],
+        ),
+        case(
+            "mesh face index out of range",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &index_mesh,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r7"),
+            ],
+            &["index.obj", "line 5", "9/1"],
+            &[&o("r7")],
         ),
         case(
             "manifest unknown key",

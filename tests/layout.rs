@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 /// The stages in pipeline order: a module may use its own stage and those before it.
 const STAGES: &[&[&str]] = &[
     &["error"],
-    &["io", "progress", "backend"],
+    &["io", "progress", "backend", "random"],
     &["spectra"],
     &["physics"],
+    &["render"],
     &["scene"],
     &["decoder"],
     &["simulate"],

@@ -36,6 +36,7 @@ fn opts(count: usize, size: usize, seed: u64) -> SimulateOptions {
         seed,
         force: false,
         progress: false,
+        layout: Default::default(),
     }
 }
 
@@ -452,4 +453,24 @@ fn shipped_configs_parse() {
         n += 1;
     }
     assert!(n >= 4, "{n} scene files");
+}
+
+#[test]
+fn blood_visibility_counts_pixels_blood_colours_and_falls_with_melanin() {
+    let sim = biofacenet::simulate::Simulator::new(24, &Scene::default()).unwrap();
+    // Sample i is type i % 6 + 1: sample 0 is type I, sample 5 type VI.
+    let share = |i: usize| {
+        let s = sim.sample(7, i).unwrap();
+        let (v, of) = sim.blood_visible(&s, 0.8).unwrap();
+        assert!(v <= of && of == s.mask.iter().filter(|&&m| m).count());
+        v as f64 / of as f64
+    };
+    let (light, dark) = (share(0), share(5));
+    assert!(light > 0.9, "type I: a 20 % change shows in {light}");
+    assert!(dark < 0.5 * light, "type VI {dark} against type I {light}");
+    // No change shows nowhere; halving it shows on light skin everywhere.
+    let s = sim.sample(7, 0).unwrap();
+    assert_eq!(sim.blood_visible(&s, 1.0).unwrap().0, 0);
+    let (v, of) = sim.blood_visible(&s, 0.5).unwrap();
+    assert_eq!(v, of);
 }

@@ -430,3 +430,142 @@ fn manifest_shards_split_the_jobs_and_effects_stay_finite() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_face_rendered_on_the_mesh_moves_keeps_its_pulse_and_writes_masks_and_poses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim_dir = tmp.path().join("sim_mesh");
+    bin()
+        .args([
+            "simulate",
+            "--out",
+            sim_dir.to_str().unwrap(),
+            "--count",
+            "6",
+        ])
+        .args(["--size", "64", "--seed", "5", "--layout", "mesh"])
+        .assert()
+        .success();
+    let scene = tmp.path().join("face.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "{NOISE}[render]\nsize = 64\nsupersample = 2\n[render.motion]\nstep_deg = 0.3\nmax_deg = 6.0\nstep_cm = 0.03\nmax_cm = 0.8\n"
+        ),
+    )
+    .unwrap();
+    let run = |out: &Path| {
+        let o = synth(&[
+            "--truth",
+            sim_dir.join("sim_00004").to_str().unwrap(),
+            "--ppg",
+            "synthetic:hr=75,seed=2",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--seconds",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let (a, b) = (tmp.path().join("face_a"), tmp.path().join("face_b"));
+    run(&a);
+    run(&b);
+    // Deterministic given the seed: frames, masks and poses byte for byte.
+    for f in [
+        "frames/frame_00000.png",
+        "frames/frame_00599.png",
+        "masks/mask_00300.png",
+        "poses.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    assert_eq!(std::fs::read_dir(a.join("masks")).unwrap().count(), 600);
+    // The head moves: poses change, and the masks of the first and a late frame differ.
+    let poses = std::fs::read_to_string(a.join("poses.csv")).unwrap();
+    let last: Vec<f64> = poses
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(last[2..5].iter().any(|v| v.abs() > 0.5), "{last:?}");
+    let m0 = image::open(a.join("masks/mask_00000.png"))
+        .unwrap()
+        .to_luma8();
+    let m1 = image::open(a.join("masks/mask_00599.png"))
+        .unwrap()
+        .to_luma8();
+    let skin0 = m0.pixels().filter(|p| p[0] > 127).count();
+    assert!(skin0 > 800, "{skin0} skin pixels in frame 0");
+    assert_ne!(m0.as_raw(), m1.as_raw());
+    // The pulse survives rendering and motion (per-frame masks), at the true rate.
+    let r = pulse(&a, "pos", true);
+    let m = &r["methods"][0]["metrics"];
+    assert!(m["hr_mae_bpm"].as_f64().unwrap() < 3.0, "{m}");
+    assert!(m["waveform_pearson_r"].as_f64().unwrap().abs() > 0.6, "{m}");
+}
+
+#[test]
+fn video_files_go_through_ffmpeg_or_name_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sims = sim(tmp.path());
+    let out = tmp.path().join("enc");
+    let have_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let o = synth(&[
+        "--truth",
+        sims.join("sim_00001").to_str().unwrap(),
+        "--ppg",
+        "synthetic:hr=70",
+        "--seconds",
+        "2",
+        "--encode",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    if !have_ffmpeg {
+        // No ffmpeg: a clear error that names it, and nothing left behind.
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("ffmpeg"), "{}", stderr(&o));
+        assert!(!out.exists());
+        let fake = tmp.path().join("clip.mkv");
+        std::fs::write(&fake, b"not a video").unwrap();
+        let p = bin()
+            .args(["pulse", "--video", fake.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_eq!(p.status.code(), Some(2));
+        assert!(stderr(&p).contains("ffmpeg"), "{}", stderr(&p));
+        return;
+    }
+    // With ffmpeg: the lossless file decodes to the frames' own trace.
+    assert!(o.status.success(), "{}", stderr(&o));
+    let from_frames = pulse(&out, "green", false);
+    let video = out.join("video.mkv");
+    let p = bin()
+        .args([
+            "pulse",
+            "--video",
+            video.to_str().unwrap(),
+            "--method",
+            "green",
+        ])
+        .output()
+        .unwrap();
+    assert!(p.status.success(), "{}", stderr(&p));
+    let from_file: serde_json::Value = serde_json::from_slice(&p.stdout).unwrap();
+    assert_eq!(from_frames["frames"], from_file["frames"]);
+    assert_eq!(
+        from_frames["methods"][0]["clip_hr_bpm"],
+        from_file["methods"][0]["clip_hr_bpm"]
+    );
+}

@@ -7,4 +7,5 @@
 pub mod all;
 pub mod curves;
 pub mod decoder;
+pub mod face;
 pub mod video;

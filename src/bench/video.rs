@@ -73,13 +73,13 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
         let t0 = Instant::now();
         let mut sink = 0f32;
         for k in 0..frames_table {
-            sink += plan.frame(k, &look)[0];
+            sink += plan.frame(k, &look).0[0];
         }
         let fps_table = frames_table as f64 / t0.elapsed().as_secs_f64();
         let full = |m: f64, b: f64| spectral.rgb(m, b);
         let t0 = Instant::now();
         for k in 0..frames_full {
-            sink += plan.frame(k, &full)[0];
+            sink += plan.frame(k, &full).0[0];
         }
         let fps_full = frames_full as f64 / t0.elapsed().as_secs_f64();
         std::hint::black_box(sink);
@@ -109,7 +109,7 @@ pub fn video_speed(quick: bool) -> Result<(Vec<SpeedRow>, Vec<SpeedRow>)> {
                 let frames = if quick { 30 } else { 150 };
                 let t0 = Instant::now();
                 for k in 0..frames {
-                    sink += plan.frame(k, &look)[0];
+                    sink += plan.frame(k, &look).0[0];
                 }
                 let fps = frames as f64 / t0.elapsed().as_secs_f64();
                 std::hint::black_box(sink);
@@ -233,6 +233,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
             seed: 2027,
             force: true,
             progress: false,
+            layout: Default::default(),
         },
     )?;
     let data = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -261,6 +262,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         modulation,
         bits: 8,
         npy: false,
+        encode: false,
         path: RenderPath::Auto,
         table_size: 128,
     };

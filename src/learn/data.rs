@@ -42,6 +42,9 @@ pub struct ItemTruth {
     pub fmel: Vec<f32>,
     pub fblood: Vec<f32>,
     pub meta: Truth,
+    /// (skin pixels whose colour blood visibly sets, skin pixels) at the simulated size, where
+    /// known (`evaluate` re-renders a simulated set to find them).
+    pub blood_visible: Option<(usize, usize)>,
 }
 
 /// One albedo, linear RGB channel-first [3·H·W], mask [H·W] (1 inside), optional truth.
@@ -240,6 +243,7 @@ impl Dataset {
                     fmel: read_map(&dir.join("truth").join(format!("{id}_fmel.npy")), size)?,
                     fblood: read_map(&dir.join("truth").join(format!("{id}_fblood.npy")), size)?,
                     meta,
+                    blood_visible: None,
                 })
             } else {
                 None
@@ -280,6 +284,7 @@ impl Dataset {
                         fmel: s.fmel,
                         fblood: s.fblood,
                         meta: s.truth,
+                        blood_visible: None,
                     }),
                 }
             })

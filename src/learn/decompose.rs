@@ -82,6 +82,7 @@ impl Decomposer {
             refine: crate::learn::refine::Steps {
                 scene: cfg.model.refine_scene_steps,
                 maps: cfg.model.refine_steps,
+                search: cfg.model.search,
             },
             cfg,
             model,
@@ -229,32 +230,13 @@ pub fn decompose(
     let staged = StagedDir::new(out, force)?;
     let root = staged.path().to_path_buf();
     let bar = crate::progress::bar(files.len() as u64, "decompose", progress);
-    for f in &files {
-        let d = dec.image(f, mask_dir.as_deref())?;
-        let (id, size) = (&d.id, d.size);
-        write_atomic(
-            &root.join(format!("{id}_fmel.npy")),
-            &encode_npy(&d.fmel, size)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fblood.npy")),
-            &encode_npy(&d.fblood, size)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fmel.png")),
-            &preview_png(&d.fmel, &d.mask, size, FMEL_MAX)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_fblood.png")),
-            &preview_png(&d.fblood, &d.mask, size, FBLOOD_MAX)?,
-        )?;
-        write_atomic(
-            &root.join(format!("{id}_recon.png")),
-            &encode_png16(&d.recon_hwc, size)?,
-        )?;
-        write_json(&root.join(format!("{id}_params.json")), &d.params)?;
+    // Images are independent: decomposed on every core (rayon), each written as it is done.
+    use rayon::prelude::*;
+    files.par_iter().try_for_each(|f| -> Result<()> {
+        write_decomposed(&root, &dec.image(f, mask_dir.as_deref())?)?;
         bar.inc(1);
-    }
+        Ok(())
+    })?;
     bar.finish_and_clear();
     write_json(
         &root.join("manifest.json"),
@@ -263,6 +245,32 @@ pub fn decompose(
     )?;
     staged.finish()?;
     Ok(files.len())
+}
+
+/// One image's maps (npy and preview PNG), reconstruction and parameters into `root`.
+fn write_decomposed(root: &Path, d: &Decomposed) -> Result<()> {
+    let (id, size) = (&d.id, d.size);
+    write_atomic(
+        &root.join(format!("{id}_fmel.npy")),
+        &encode_npy(&d.fmel, size)?,
+    )?;
+    write_atomic(
+        &root.join(format!("{id}_fblood.npy")),
+        &encode_npy(&d.fblood, size)?,
+    )?;
+    write_atomic(
+        &root.join(format!("{id}_fmel.png")),
+        &preview_png(&d.fmel, &d.mask, size, FMEL_MAX)?,
+    )?;
+    write_atomic(
+        &root.join(format!("{id}_fblood.png")),
+        &preview_png(&d.fblood, &d.mask, size, FBLOOD_MAX)?,
+    )?;
+    write_atomic(
+        &root.join(format!("{id}_recon.png")),
+        &encode_png16(&d.recon_hwc, size)?,
+    )?;
+    write_json(&root.join(format!("{id}_params.json")), &d.params)
 }
 
 fn camera_logits_fixed(cfg: &TrainConfig) -> serde_json::Value {

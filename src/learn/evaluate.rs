@@ -18,7 +18,7 @@ use crate::learn::data::{Dataset, Item, ItemTruth};
 use crate::learn::loss::{loss, truth_term};
 use crate::learn::model::UNet;
 use crate::learn::refine::{Steps, refine_all};
-use crate::simulate::fitzpatrick_group;
+use crate::simulate::{Simulator, fitzpatrick_group, manifest_seed_scene};
 
 /// Streaming Pearson correlation and mean absolute error.
 #[derive(Debug, Clone, Default)]
@@ -106,6 +106,11 @@ pub struct SubsetMetrics {
     /// Mean over images of the RMSE of the true fblood against the best a·predicted + c fitted
     /// per image: the error left once each image's blood level and gain are forgiven.
     pub fblood_affine_rmse: f64,
+    /// The share of skin pixels where blood's effect on the colour exceeds one 8-bit code:
+    /// lowering the pixel's blood by 20 % (`BLOOD_VISIBLE_FACTOR`) under the image's true light
+    /// and camera changes its sRGB colour by more than one 8-bit code in some channel
+    /// (`evaluate` on a set `simulate` wrote; re-rendered from its manifest).
+    pub blood_visible_share: Option<f64>,
 }
 
 /// Running sums of one subset.
@@ -117,6 +122,9 @@ struct Subset {
     fmel_w: Agreement,
     fblood_w: Agreement,
     affine_rmse_sum: f64,
+    /// Blood-visible and skin pixels over the images whose visibility is known.
+    visible: usize,
+    visible_of: usize,
 }
 
 impl Subset {
@@ -132,6 +140,8 @@ impl Subset {
             fmel_r_within: self.fmel_w.pearson(),
             fblood_r_within: self.fblood_w.pearson(),
             fblood_affine_rmse: self.affine_rmse_sum / self.images.max(1) as f64,
+            blood_visible_share: (self.visible_of > 0)
+                .then(|| self.visible as f64 / self.visible_of as f64),
         }
     }
 }
@@ -374,6 +384,10 @@ impl Scores {
             }
             s.images += 1;
             s.affine_rmse_sum += affine;
+            if let Some((v, of)) = t.blood_visible {
+                s.visible += v;
+                s.visible_of += of;
+            }
             for &k in inside {
                 s.fmel.add(pm[k] as f64, t.fmel[k] as f64);
                 s.fblood.add(pb[k] as f64, t.fblood[k] as f64);
@@ -506,6 +520,85 @@ pub struct EvalOptions {
     pub scene: Option<crate::scene::Scene>,
 }
 
+/// The change in each pixel's blood whose visibility `blood_visible_share` reports: 20 % less.
+/// (On the held-out set a 10 % change stays under one 8-bit code on types IV–VI; halving the
+/// blood shows on nearly every pixel of every type.)
+pub const BLOOD_VISIBLE_FACTOR: f64 = 0.8;
+
+/// The same draw, up to the decimal round trip of the truth file's numbers.
+fn same_truth(a: &crate::simulate::Truth, b: &crate::simulate::Truth) -> bool {
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+    a.id == b.id
+        && a.skin_type == b.skin_type
+        && a.camera_name == b.camera_name
+        && close(a.fmel_base, b.fmel_base)
+        && close(a.fblood_base, b.fblood_base)
+        && close(a.cct_k, b.cct_k)
+        && a.light_weights.len() == b.light_weights.len()
+        && a.light_weights
+            .iter()
+            .zip(&b.light_weights)
+            .all(|(x, y)| close(*x, *y))
+        && match (a.camera_b, b.camera_b) {
+            (Some(x), Some(y)) => close(x[0], y[0]) && close(x[1], y[1]),
+            (None, None) => true,
+            _ => false,
+        }
+}
+
+/// An item's index and its (blood-visible, skin) pixel counts where known.
+type Visibility = (usize, Option<(usize, usize)>);
+
+/// Re-render each image of a simulated set (its manifest's seed and scene) to count the skin
+/// pixels where a 20 % change of blood shows in 8 bits (`Simulator::blood_visible`), two
+/// images at a time.
+/// An image whose re-rendered truth differs from its stored one is left without a count.
+fn fill_blood_visibility(dir: &Path, data: &mut Dataset) -> Result<()> {
+    let Some((seed, scene, size, layout)) = manifest_seed_scene(dir)? else {
+        return Ok(());
+    };
+    let sim = Simulator::new(size, &scene)?.with_layout(layout)?;
+    let jobs: Vec<(usize, usize)> = data
+        .items
+        .iter()
+        .enumerate()
+        .filter(|(_, it)| it.truth.is_some())
+        .filter_map(|(j, it)| Some((j, it.id.strip_prefix("sim_")?.parse().ok()?)))
+        .collect();
+    let count = |part: &[(usize, usize)]| -> Result<Vec<Visibility>> {
+        part.iter()
+            .map(|&(j, index)| {
+                let sample = sim.sample(seed, index)?;
+                let same = data.items[j]
+                    .truth
+                    .as_ref()
+                    .is_some_and(|t| same_truth(&t.meta, &sample.truth));
+                let visible = if same {
+                    Some(sim.blood_visible(&sample, BLOOD_VISIBLE_FACTOR)?)
+                } else {
+                    None
+                };
+                Ok((j, visible))
+            })
+            .collect()
+    };
+    let (a, b) = jobs.split_at(jobs.len() / 2);
+    let (ra, rb) = std::thread::scope(|s| {
+        let h = s.spawn(|| count(a));
+        let rb = count(b);
+        let ra = h
+            .join()
+            .unwrap_or_else(|_| Err(Error::Internal("visibility thread panicked".into())));
+        (ra, rb)
+    });
+    for (j, v) in ra?.into_iter().chain(rb?) {
+        if let Some(t) = data.items[j].truth.as_mut() {
+            t.blood_visible = v;
+        }
+    }
+    Ok(())
+}
+
 /// Load a run (its config and best or last model) and score it on every image of `data`.
 pub fn evaluate_run(
     run: &Path,
@@ -525,13 +618,14 @@ pub fn evaluate_run(
         paths.best_model()
     };
     let model = load_model(&cfg, &model_path, &device)?;
-    let dataset = Dataset::load(data, cfg.data.size, cfg.data.transfer)?;
+    let mut dataset = Dataset::load(data, cfg.data.size, cfg.data.transfer)?;
     if dataset.items.iter().all(|i| i.truth.is_none()) {
         return Err(Error::input(
             data,
             "a simulated dataset with truth/ (made by `biofacenet simulate`)",
         ));
     }
+    fill_blood_visibility(data, &mut dataset)?;
     let scene = opts.scene.clone().unwrap_or_else(|| cfg.scene.clone());
     if scene.kind != cfg.scene.kind {
         return Err(Error::invalid(
@@ -551,6 +645,7 @@ pub fn evaluate_run(
         Steps {
             scene: opts.refine_scene.unwrap_or(cfg.model.refine_scene_steps),
             maps: opts.refine.unwrap_or(cfg.model.refine_steps),
+            search: cfg.model.search,
         },
     )
 }

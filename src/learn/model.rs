@@ -39,6 +39,8 @@ pub struct ModelConfig {
     /// Joint refinement steps of the maps *and* each image's light and camera logits, run
     /// before `refine_steps` (`learn::refine::scene::refine_scene`; 0: the light and camera as predicted).
     pub refine_scene_steps: usize,
+    /// The coarse light and camera search before `refine_scene_steps` (`[model.search]`).
+    pub search: crate::learn::refine::Search,
     /// Width of the per-pixel branch (0: none, the paper's U-Net alone): 1×1 convolutions on
     /// each pixel's optical density (−ln linear RGB), whose first layer is modulated (FiLM) by
     /// the light and camera logits when the scene predicts them. Its logits are added to the
@@ -63,6 +65,7 @@ impl Default for ModelConfig {
             input: EncoderInput::Linear,
             refine_steps: 0,
             refine_scene_steps: 0,
+            search: Default::default(),
             pixel_hidden: 0,
         }
     }
@@ -76,6 +79,7 @@ impl ModelConfig {
             input: EncoderInput::Linear,
             refine_steps: 0,
             refine_scene_steps: 0,
+            search: Default::default(),
             pixel_hidden: 0,
         }
     }

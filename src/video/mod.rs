@@ -5,6 +5,7 @@
 //! May import: everything up to `learn` (a video's source can be a decomposition). Nothing in
 //! `bench`.
 
+pub mod ffmpeg;
 pub mod ppg;
 pub mod pulse;
 pub mod synthesize;

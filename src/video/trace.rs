@@ -5,8 +5,124 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
-/// Per-frame mean RGB over a mask, from a frames folder or a (T, H, W, 3) .npy.
+/// A scratch folder removed on drop.
+struct Scratch(PathBuf);
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn tempdir_for(video: &Path) -> Result<Scratch> {
+    let dir = std::env::temp_dir().join(format!(
+        "biofacenet-decode-{}-{}",
+        std::process::id(),
+        video
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default()
+    ));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    Ok(Scratch(dir))
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).map_err(|e| Error::io(to, e))?;
+    for e in std::fs::read_dir(from).map_err(|e| Error::io(from, e))? {
+        let p = e.map_err(|e| Error::io(from, e))?.path();
+        let dest = to.join(p.file_name().unwrap_or_default());
+        std::fs::copy(&p, &dest).map_err(|e| Error::io(&p, e))?;
+    }
+    Ok(())
+}
+
+/// Read a mask PNG that must be `w`×`h`.
+fn read_mask(p: &Path, w: usize, h: usize) -> Result<Vec<bool>> {
+    let img = image::open(p)
+        .map_err(|e| Error::input(p, format!("a mask PNG ({e})")))?
+        .to_luma8();
+    if (img.width() as usize, img.height() as usize) != (w, h) {
+        return Err(Error::input(
+            p,
+            format!(
+                "a {w}×{h} mask like the frames, got {}×{}",
+                img.width(),
+                img.height()
+            ),
+        ));
+    }
+    Ok(img.pixels().map(|p| p[0] > 127).collect())
+}
+
+/// The per-frame masks `synthesize` writes for a rendered face (`masks/mask_NNNNN.png` beside
+/// the frames), when there is one per frame.
+fn frame_masks(video: &Path, frames: usize) -> Result<Option<Vec<PathBuf>>> {
+    let dir = if video.is_dir() {
+        video.join("masks")
+    } else {
+        video.with_file_name("masks")
+    };
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| Error::io(&dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
+        .collect();
+    files.sort();
+    if files.len() != frames {
+        return Err(Error::input(
+            &dir,
+            format!("one mask per frame ({frames}), got {}", files.len()),
+        ));
+    }
+    Ok(Some(files))
+}
+
+/// Mean RGB of `frame` [H·W·3] over `skin`; `origin` names the mask in an error.
+fn mean_over(frame: &[f32], skin: &[bool], origin: &Path) -> Result<[f64; 3]> {
+    let (mut acc, mut count) = ([0.0; 3], 0usize);
+    for (i, _) in skin.iter().enumerate().filter(|(_, s)| **s) {
+        for c in 0..3 {
+            acc[c] += frame[i * 3 + c] as f64;
+        }
+        count += 1;
+    }
+    if count == 0 {
+        return Err(Error::input(origin, "at least one skin pixel in the mask"));
+    }
+    Ok(acc.map(|v| v / count as f64))
+}
+
+/// Per-frame mean RGB over a mask, from a frames folder or a (T, H, W, 3) .npy. The mask is
+/// `mask`, else one mask per frame in `masks/` (a rendered face), else `mask.png`, else every
+/// pixel not black in the first frame.
 pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
+    if crate::video::ffmpeg::is_video_file(video) {
+        // Decoded into a folder beside nothing: masks are looked up beside the file.
+        let tmp = tempdir_for(video)?;
+        crate::video::ffmpeg::decode(video, &tmp.0)?;
+        let mask = mask.map(Path::to_path_buf).or_else(|| {
+            let m = video.with_file_name("mask.png");
+            m.is_file().then_some(m)
+        });
+        let masks = video.with_file_name("masks");
+        if masks.is_dir() {
+            let link = tmp.0.join("masks");
+            copy_dir(&masks, &link)?;
+        }
+        let frames = tmp.0.join("frames");
+        std::fs::create_dir_all(&frames).map_err(|e| Error::io(&frames, e))?;
+        for e in std::fs::read_dir(&tmp.0).map_err(|e| Error::io(&tmp.0, e))? {
+            let p = e.map_err(|e| Error::io(&tmp.0, e))?.path();
+            if p.extension().is_some_and(|x| x == "png") {
+                let to = frames.join(p.file_name().unwrap_or_default());
+                std::fs::rename(&p, &to).map_err(|e| Error::io(&p, e))?;
+            }
+        }
+        return mean_rgb(&tmp.0, mask.as_deref());
+    }
     let mut frames: Vec<(usize, usize, Vec<f32>)> = Vec::new(); // (h, w, hwc)
     if video.is_dir() {
         let dir = if video.join("frames").is_dir() {
@@ -59,6 +175,15 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
             format!("frames of one size ({w}×{h}); frame {k} differs"),
         ));
     }
+    if mask.is_none()
+        && let Some(files) = frame_masks(video, frames.len())?
+    {
+        return frames
+            .iter()
+            .zip(&files)
+            .map(|((_, _, f), m)| mean_over(f, &read_mask(m, w, h)?, m))
+            .collect();
+    }
     let mask_path = mask.map(Path::to_path_buf).or_else(|| {
         let m = if video.is_dir() {
             video.join("mask.png")
@@ -68,45 +193,15 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
         m.is_file().then_some(m)
     });
     let mask: Vec<bool> = match &mask_path {
-        Some(p) => {
-            let img = image::open(p)
-                .map_err(|e| Error::input(p, format!("a mask PNG ({e})")))?
-                .to_luma8();
-            if (img.width() as usize, img.height() as usize) != (w, h) {
-                return Err(Error::input(
-                    p,
-                    format!(
-                        "a {w}×{h} mask like the frames, got {}×{}",
-                        img.width(),
-                        img.height()
-                    ),
-                ));
-            }
-            img.pixels().map(|p| p[0] > 127).collect()
-        }
+        Some(p) => read_mask(p, w, h)?,
         // No mask: every pixel that is not black in the first frame.
         None => (0..h * w)
             .map(|i| frames[0].2[i * 3..i * 3 + 3].iter().any(|v| *v > 0.0))
             .collect(),
     };
-    let skin: Vec<usize> = (0..mask.len()).filter(|&i| mask[i]).collect();
-    let count = skin.len();
-    if count == 0 {
-        return Err(Error::input(
-            mask_path.as_deref().unwrap_or(video),
-            "at least one skin pixel in the mask",
-        ));
-    }
-    Ok(frames
+    let origin = mask_path.unwrap_or_else(|| video.to_path_buf());
+    frames
         .iter()
-        .map(|(_, _, f)| {
-            let mut acc = [0.0; 3];
-            for &i in &skin {
-                for c in 0..3 {
-                    acc[c] += f[i * 3 + c] as f64;
-                }
-            }
-            acc.map(|v| v / count as f64)
-        })
-        .collect())
+        .map(|(_, _, f)| mean_over(f, &mask, &origin))
+        .collect()
 }

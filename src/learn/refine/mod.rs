@@ -15,6 +15,7 @@ use burn::tensor::Tensor;
 use crate::decoder::{Decoder, DecoderInput, DecoderOutput};
 use crate::error::Result;
 use crate::learn::refine::maps::refine;
+pub use crate::learn::refine::scene::Search;
 use crate::learn::refine::scene::{refine_scene, search_scene};
 
 pub mod maps;
@@ -25,10 +26,79 @@ pub mod scene;
 pub struct Steps {
     pub scene: usize,
     pub maps: usize,
+    /// The coarse light and camera search that comes before the `scene` steps.
+    pub search: Search,
 }
 
-/// With `steps.scene` > 0: `search_scene`, then `steps.scene` joint steps (`refine_scene`);
-/// then `steps.maps` maps-only steps (`refine`). The refined input and its decoded output.
+/// Maps-only steps at full resolution after a subsampled light and camera fit, at least: the
+/// encoder's maps were predicted under another light and camera.
+const MIN_MAP_STEPS_AFTER_SUBSAMPLED_FIT: usize = 5;
+
+/// Every `stride`-th pixel of each per-pixel part of `input` (from pixel `stride / 2`), the
+/// global parts as they are.
+fn subsample_input(input: &DecoderInput, idx: &Tensor<1, burn::tensor::Int>) -> DecoderInput {
+    let sub3 = |t: &Tensor<3>| t.clone().select(1, idx.clone()).select(2, idx.clone());
+    DecoderInput {
+        u_mel: sub3(&input.u_mel),
+        u_blood: sub3(&input.u_blood),
+        light_logits: input.light_logits.clone(),
+        camera_logits: input.camera_logits.clone(),
+        shading: input.shading.as_ref().map(sub3),
+        specular: input.specular.as_ref().map(sub3),
+    }
+}
+
+/// The light and camera `search_scene` and `steps.scene` joint steps find, on a subsample of
+/// the pixels (`Search::stride`); the returned input has the full-resolution maps of `input`
+/// with the found light and camera, and how many subsampled pixels a side the fit used.
+fn fit_scene(
+    decoder: &Decoder,
+    input: DecoderInput,
+    target: &Tensor<4>,
+    mask: &Tensor<4>,
+    steps: Steps,
+) -> Result<(DecoderInput, usize)> {
+    let [_, _, h, w] = target.dims();
+    let stride = steps.search.stride.min(h.min(w) / 16).max(1);
+    if stride == 1 {
+        let found = search_scene(decoder, input, target.clone(), mask.clone(), steps.search)?;
+        return Ok((
+            refine_scene(decoder, found, target.clone(), mask.clone(), steps.scene)?.0,
+            1,
+        ));
+    }
+    let side = h.min(w).div_ceil(stride);
+    let offsets: Vec<i64> = (0..side)
+        .map(|i| (i * stride + stride / 2) as i64)
+        .collect();
+    let idx = Tensor::<1, burn::tensor::Int>::from_data(
+        burn::tensor::TensorData::new(offsets, [side]),
+        &target.device(),
+    );
+    let sub4 = |t: &Tensor<4>| t.clone().select(2, idx.clone()).select(3, idx.clone());
+    let (sub_target, sub_mask) = (sub4(target), sub4(mask));
+    let sub = subsample_input(&input, &idx);
+    let found = search_scene(
+        decoder,
+        sub,
+        sub_target.clone(),
+        sub_mask.clone(),
+        steps.search,
+    )?;
+    let fitted = refine_scene(decoder, found, sub_target, sub_mask, steps.scene)?.0;
+    Ok((
+        DecoderInput {
+            light_logits: fitted.light_logits,
+            camera_logits: fitted.camera_logits,
+            ..input
+        },
+        stride,
+    ))
+}
+
+/// With `steps.scene` > 0: `search_scene`, then `steps.scene` joint steps (`refine_scene`),
+/// on a subsample of the pixels (`Search::stride`); then `steps.maps` maps-only steps
+/// (`refine`) at full resolution. The refined input and its decoded output.
 pub fn refine_all(
     decoder: &Decoder,
     input: DecoderInput,
@@ -37,13 +107,18 @@ pub fn refine_all(
     steps: Steps,
 ) -> Result<(DecoderInput, DecoderOutput)> {
     let scene_predicted = input.light_logits.is_some() || input.camera_logits.is_some();
-    let input = if steps.scene > 0 && scene_predicted {
-        let found = search_scene(decoder, input, target.clone(), mask.clone())?;
-        refine_scene(decoder, found, target.clone(), mask.clone(), steps.scene)?.0
+    let (input, map_steps) = if steps.scene > 0 && scene_predicted {
+        let (found, stride) = fit_scene(decoder, input, &target, &mask, steps)?;
+        let min = if stride > 1 {
+            MIN_MAP_STEPS_AFTER_SUBSAMPLED_FIT
+        } else {
+            0
+        };
+        (found, steps.maps.max(min))
     } else {
-        input
+        (input, steps.maps)
     };
-    refine(decoder, input, target, mask, steps.maps)
+    refine(decoder, input, target, mask, map_steps)
 }
 
 #[cfg(test)]
@@ -146,7 +221,11 @@ mod tests {
             guess(),
             target.clone(),
             mask.clone(),
-            Steps { scene: 0, maps: 10 },
+            Steps {
+                scene: 0,
+                maps: 10,
+                ..Steps::default()
+            },
         )
         .unwrap();
         let (_, joint) = refine_all(
@@ -157,6 +236,7 @@ mod tests {
             Steps {
                 scene: 10,
                 maps: 10,
+                ..Steps::default()
             },
         )
         .unwrap();
@@ -193,5 +273,78 @@ mod tests {
                 b[k]
             );
         }
+    }
+
+    /// The light and camera fitted on every 2nd pixel of a 32² image (`Search::stride`), the
+    /// maps then at full resolution: the fit reproduces the image far better than the maps
+    /// alone under the wrong guess, and its masked pixels and values stay finite.
+    #[test]
+    fn a_subsampled_scene_fit_recovers_the_full_image() {
+        let d = Device::flex();
+        let dec = Decoder::new(&Scene::default(), &d).unwrap();
+        let side = 32;
+        let n = side * side;
+        let field = |a: f32, b: f32| {
+            let v: Vec<f32> = (0..n)
+                .map(|k| a + b * ((k % side) as f32 / side as f32 + (k / side) as f32 / 64.0))
+                .collect();
+            Tensor::<3>::from_data(TensorData::new(v, [1, side, side]), &d)
+        };
+        let mut light = vec![0f32; 15];
+        light[0] = 3.0; // A-dominant
+        let logits = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [1, w]), &d);
+        let truth = DecoderInput {
+            u_mel: field(0.3, 0.4),
+            u_blood: field(0.8, -0.5),
+            light_logits: Some(logits(light, 15)),
+            camera_logits: Some(logits(vec![-0.5, 0.4], 2)),
+            shading: None,
+            specular: None,
+        };
+        let target = dec.forward(truth).unwrap().linear_srgb;
+        // A masked-out corner: zero colour there, as the data loader gives.
+        let m: Vec<f32> = (0..n)
+            .map(|k| {
+                if k % side < 4 && k / side < 4 {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let mask = Tensor::<4>::from_data(TensorData::new(m, [1, 1, side, side]), &d);
+        let target = target * mask.clone();
+        let guess = || DecoderInput {
+            u_mel: field(0.5, 0.0),
+            u_blood: field(0.5, 0.0),
+            light_logits: Some(logits(vec![0.0; 15], 15)),
+            camera_logits: Some(logits(vec![0.0; 2], 2)),
+            shading: None,
+            specular: None,
+        };
+        let sse = |rgb: Tensor<4>| {
+            to_vec(((rgb - target.clone()) * mask.clone()).powi_scalar(2).sum())[0]
+        };
+        let steps = |scene: usize| Steps {
+            scene,
+            maps: 10,
+            search: Search {
+                map_steps: 4,
+                keep: 2,
+                joint_steps: 4,
+                stride: 2,
+            },
+        };
+        let (_, maps_only) =
+            refine_all(&dec, guess(), target.clone(), mask.clone(), steps(0)).unwrap();
+        let (got, joint) =
+            refine_all(&dec, guess(), target.clone(), mask.clone(), steps(10)).unwrap();
+        let (a, b) = (sse(maps_only.linear_srgb), sse(joint.linear_srgb));
+        assert!(
+            b.is_finite() && b < 1e-2 * a,
+            "subsampled joint fit {b} vs maps only {a}"
+        );
+        assert_eq!(got.u_mel.dims(), [1, side, side], "maps at full resolution");
+        assert!(to_vec(got.u_blood).iter().all(|v| v.is_finite()));
     }
 }

@@ -319,8 +319,32 @@ pub fn refine_scene(
     Ok((input, current))
 }
 
-/// Maps-only steps per candidate in `search_scene`.
-const SEARCH_MAP_STEPS: usize = 8;
+/// The coarse light and camera search of `search_scene` (`[model.search]`): from the encoder's
+/// prediction and from each start of `scene::scene_candidates`, the maps get `map_steps`
+/// maps-only steps; each image's `keep` best starts then get `joint_steps` joint steps. The
+/// README measures error and time per setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Search {
+    pub map_steps: usize,
+    pub keep: usize,
+    pub joint_steps: usize,
+    /// The light and camera are global, so the search and the joint steps fit them on every
+    /// `stride`-th pixel in each direction (at least 16 pixels a side are kept); the maps are
+    /// then fitted at full resolution under what was found. 1: every pixel.
+    pub stride: usize,
+}
+
+impl Default for Search {
+    fn default() -> Self {
+        Self {
+            map_steps: 16,
+            keep: 4,
+            joint_steps: 8,
+            stride: 4,
+        }
+    }
+}
 
 /// A starting point: light logits and camera logits (each `None` where the scene fixes it).
 type Candidate = (Option<Vec<f32>>, Option<Vec<f32>>);
@@ -369,10 +393,6 @@ fn scene_candidates(light: bool, camera: bool) -> Vec<Candidate> {
         .collect()
 }
 
-/// Candidates per image that get joint steps in `search_scene`, and how many each.
-const SEARCH_KEEP: usize = 4;
-const SEARCH_JOINT_STEPS: usize = 8;
-
 /// Row `i` of every part of `pick[i]`-th input, stacked: a batch whose image i comes from
 /// candidate `pick[i]`.
 fn gather(cands: &[DecoderInput], pick: &[usize]) -> DecoderInput {
@@ -407,14 +427,15 @@ fn gather(cands: &[DecoderInput], pick: &[usize]) -> DecoderInput {
 }
 
 /// A coarse global search of each image's light and camera. From the encoder's prediction and
-/// from every candidate of `scene_candidates`, the encoder's maps get `SEARCH_MAP_STEPS`
-/// maps-only steps; each image's `SEARCH_KEEP` best candidates then get `SEARCH_JOINT_STEPS`
+/// from every candidate of `scene_candidates`, the encoder's maps get `search.map_steps`
+/// maps-only steps; each image's `search.keep` best candidates then get `search.joint_steps`
 /// joint steps, and the image keeps the one with the lowest colour error.
 pub fn search_scene(
     decoder: &Decoder,
     input: DecoderInput,
     target: Tensor<4>,
     mask: Tensor<4>,
+    search: Search,
 ) -> Result<DecoderInput> {
     let n = target.dims()[0];
     let device = target.device();
@@ -444,7 +465,7 @@ pub fn search_scene(
             start,
             target.clone(),
             mask.clone(),
-            SEARCH_MAP_STEPS,
+            search.map_steps,
         )?;
         errs.push(sse(out.linear_srgb));
         cands.push(got);
@@ -462,14 +483,14 @@ pub fn search_scene(
         })
         .collect();
     let mut best: Option<(DecoderInput, Vec<f32>)> = None;
-    for rank in 0..SEARCH_KEEP.min(cands.len()) {
+    for rank in 0..search.keep.clamp(1, cands.len()) {
         let pick: Vec<usize> = ranked.iter().map(|r| r[rank]).collect();
         let (fitted, err) = refine_scene(
             decoder,
             gather(&cands, &pick),
             target.clone(),
             mask.clone(),
-            SEARCH_JOINT_STEPS,
+            search.joint_steps,
         )?;
         best = Some(match best {
             None => (fitted, err),

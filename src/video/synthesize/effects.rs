@@ -8,6 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::physics::image::linear_to_srgb;
 use crate::scene::VideoEffects;
 use crate::simulate::normal;
+use crate::video::synthesize::face::FacePlan;
 use crate::video::synthesize::sources::{Source, bilinear};
 
 /// A frame-rendering plan: maps, per-frame scales, effects.
@@ -21,6 +22,8 @@ pub struct Plan<'a> {
     pub intensity: Vec<f64>,
     /// The exposure gain (1 without `[video.exposure]`).
     pub exposure_gain: f64,
+    /// The face mesh render (`[render]`); None: the UV map is the frame.
+    pub face: Option<FacePlan>,
 }
 
 impl<'a> Plan<'a> {
@@ -67,7 +70,13 @@ impl<'a> Plan<'a> {
             offsets,
             intensity,
             exposure_gain: 1.0,
+            face: None,
         }
+    }
+
+    /// The frames' side in pixels.
+    pub fn side(&self) -> usize {
+        self.face.as_ref().map_or(self.source.size, |f| f.spec.size)
     }
 
     /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
@@ -75,9 +84,18 @@ impl<'a> Plan<'a> {
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
-            for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
+            let luminance = |c: &[f64]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+            if let Some(face) = &self.face {
+                // The rendered, shaded face of frame 0 at the unmodulated blood.
+                let f = face.frame(0, src, 1.0, lookup);
+                for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
+                    y += luminance(&f.rgb[k * 3..k * 3 + 3]);
+                    n += 1;
+                }
+            }
+            for k in (0..src.fmel.len()).filter(|&k| src.mask[k] && self.face.is_none()) {
                 let c = lookup(src.fmel[k], src.fblood[k]);
-                y += 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+                y += luminance(&c);
                 n += 1;
             }
             let mean = y / n.max(1) as f64;
@@ -89,19 +107,30 @@ impl<'a> Plan<'a> {
         }
     }
 
-    /// Frame `k` as encoded sRGB values in [0, 1], [H·W·3].
-    pub fn frame(&self, k: usize, lookup: &dyn Fn(f64, f64) -> [f64; 3]) -> Vec<f32> {
+    /// Frame `k` as encoded sRGB values in [0, 1], [side²·3], and its skin mask when the
+    /// face is rendered on a mesh.
+    pub fn frame(
+        &self,
+        k: usize,
+        lookup: &dyn Fn(f64, f64) -> [f64; 3],
+    ) -> (Vec<f32>, Option<Vec<bool>>) {
+        let (linear, mask) = match &self.face {
+            Some(face) => {
+                let f = face.frame(k, self.source, self.scale[k], lookup);
+                (f.rgb, Some(f.skin))
+            }
+            None => (self.uv_frame(k, lookup), None),
+        };
+        (self.encode(k, linear), mask)
+    }
+
+    /// The UV map itself as frame `k`, moved by `[video.motion]`: linear RGB [H·W·3].
+    fn uv_frame(&self, k: usize, lookup: &dyn Fn(f64, f64) -> [f64; 3]) -> Vec<f64> {
         let src = self.source;
         let n = src.size;
         let s = self.scale[k];
-        let gain = self.exposure_gain * self.intensity.get(k).copied().unwrap_or(1.0);
         let offset = self.offsets.get(k).copied();
-        let mut out = vec![0f32; n * n * 3];
-        let mut rng = self.effects.noise.as_ref().map(|_| {
-            let mut r = ChaCha8Rng::seed_from_u64(self.seed);
-            r.set_stream(k as u64 + 1);
-            r
-        });
+        let mut out = vec![0f64; n * n * 3];
         for y in 0..n {
             for x in 0..n {
                 let i = y * n + x;
@@ -122,24 +151,40 @@ impl<'a> Plan<'a> {
                         )
                     }
                 };
-                let mut rgb = if inside { lookup(fm, fb * s) } else { [0.0; 3] };
-                for (c, v) in rgb.iter_mut().enumerate() {
-                    *v *= gain;
-                    if let (Some(noise), Some(r)) = (&self.effects.noise, rng.as_mut()) {
-                        let fw = noise.full_well_e;
-                        let shot = (v.max(0.0) / fw).sqrt();
-                        *v += shot * normal(r) + noise.read_e / fw * normal(r);
-                    }
-                    let mut e = linear_to_srgb(v.clamp(0.0, 1.0));
-                    if let Some(bits) = self.effects.quantize_bits {
-                        let levels = ((1u32 << bits) - 1) as f64;
-                        e = (e * levels).round() / levels;
-                    }
-                    out[i * 3 + c] = e as f32;
+                if inside {
+                    out[i * 3..i * 3 + 3].copy_from_slice(&lookup(fm, fb * s));
                 }
             }
         }
         out
+    }
+
+    /// Exposure and intensity gain, shot and read noise (seeded per frame), sRGB encoding and
+    /// quantisation of frame `k`'s linear values.
+    fn encode(&self, k: usize, linear: Vec<f64>) -> Vec<f32> {
+        let gain = self.exposure_gain * self.intensity.get(k).copied().unwrap_or(1.0);
+        let mut rng = self.effects.noise.as_ref().map(|_| {
+            let mut r = ChaCha8Rng::seed_from_u64(self.seed);
+            r.set_stream(k as u64 + 1);
+            r
+        });
+        linear
+            .into_iter()
+            .map(|mut v| {
+                v *= gain;
+                if let (Some(noise), Some(r)) = (&self.effects.noise, rng.as_mut()) {
+                    let fw = noise.full_well_e;
+                    let shot = (v.max(0.0) / fw).sqrt();
+                    v += shot * normal(r) + noise.read_e / fw * normal(r);
+                }
+                let mut e = linear_to_srgb(v.clamp(0.0, 1.0));
+                if let Some(bits) = self.effects.quantize_bits {
+                    let levels = ((1u32 << bits) - 1) as f64;
+                    e = (e * levels).round() / levels;
+                }
+                e as f32
+            })
+            .collect()
     }
 }
 

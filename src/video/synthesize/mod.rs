@@ -9,11 +9,13 @@
 //!
 //! The stages, one file each: `plan` (the job, its manifest and shard, the PPG's blood scale),
 //! `sources` (the maps, light and camera), `colour` (a pixel's colour: spectral or the table),
-//! `effects` (motion, intensity, exposure, noise, quantisation per frame) and `output` (the
+//! `effects` (motion, intensity, exposure, noise, quantisation per frame), `face` (the
+//! scene's `[render]`: the albedo drawn on a face mesh, posed and SH-shaded) and `output` (the
 //! files).
 
 pub mod colour;
 pub mod effects;
+pub mod face;
 pub mod output;
 pub mod plan;
 pub mod sources;
@@ -126,6 +128,9 @@ pub fn synthesize(
         .as_ref()
         .map(|t| table_spot_check(t, &spectral, &source, scale[0]));
     let mut plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
+    if let Some(spec) = &scene.render {
+        plan.face = Some(face::FacePlan::new(spec, frames, seed)?);
+    }
     let lookup: Box<Lookup> = match &table {
         Some(t) => Box::new(move |m, b| t.rgb(m, b)),
         None => Box::new(|m, b| spectral.rgb(m, b)),
@@ -137,8 +142,8 @@ pub fn synthesize(
     let frames_dir = root.join("frames");
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
     let bar = crate::progress::bar(frames as u64, "synthesize", progress);
-    let n = source.size;
-    let values = write_frames(
+    let n = plan.side();
+    let (values, every_frame_skin) = write_frames(
         &plan,
         lookup.as_ref(),
         frames,
@@ -151,8 +156,17 @@ pub fn synthesize(
     if job.npy {
         write_npy(&root, values, frames, n)?;
     }
+    if job.encode {
+        crate::video::ffmpeg::encode(&frames_dir, job.fps, &root.join("video.mkv"))?;
+    }
     write_ppg_csv(&root, job.fps, &p, &scale)?;
-    write_mask(&root, &video_mask(&source, &scene.video), n)?;
+    match (&plan.face, every_frame_skin) {
+        (Some(face), Some(skin)) => {
+            write_mask(&root, &skin, n)?;
+            crate::io::write_atomic(&root.join("poses.csv"), face.poses_csv(job.fps).as_bytes())?;
+        }
+        _ => write_mask(&root, &video_mask(&source, &scene.video), n)?,
+    }
     let path_name = if use_table { "table" } else { "full" };
     write_json(
         &root.join("meta.json"),
@@ -169,7 +183,11 @@ pub fn synthesize(
             "table_size": table.as_ref().map(|t| t.size),
             "table_spot_check_max_abs_err_linear": table_err,
             "outputs": { "frames": "frames/frame_NNNNN.png, sRGB-encoded", "ppg.csv": "ground truth at the video rate: the PPG and the blood scale applied to frame k",
-                         "mask.png": "skin pixels that stay inside the face under the scene's motion", "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },
+                         "mask.png": if scene.render.is_some() { "pixels that are skin in every frame" } else { "skin pixels that stay inside the face under the scene's motion" },
+                         "masks": if scene.render.is_some() { "masks/mask_NNNNN.png: each frame's skin (rasterised, eyes and mouth excluded, facing the camera)" } else { "not written (no [render])" },
+                         "poses.csv": if scene.render.is_some() { "the head pose of every frame (degrees, cm)" } else { "not written (no [render])" },
+                         "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },
+            "render_camera": plan.face.as_ref().map(|f| serde_json::to_value(f.camera).unwrap_or_default()),
             "versions": crate::io::versions(),
         }),
     )?;

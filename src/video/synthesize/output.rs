@@ -38,11 +38,19 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
 /// The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode.
 pub type Lookup<'a> = dyn Fn(f64, f64) -> [f64; 3] + Sync + 'a;
 
-/// Frames a render thread keeps for `video.npy`: (index, values).
-type Kept = Vec<(usize, Vec<f32>)>;
+/// What a render thread keeps: (index, values) for `video.npy`, and the AND of its frames'
+/// skin masks (rendered faces only).
+type Kept = (Vec<(usize, Vec<f32>)>, Option<Vec<bool>>);
+
+/// `frames_dir`'s sibling `masks/`, where a rendered face's per-frame skin masks go.
+pub fn masks_dir(frames_dir: &Path) -> PathBuf {
+    frames_dir.with_file_name("masks")
+}
 
 /// Render the `frames` frames of `plan` on up to 8 threads into `frames_dir`
-/// (frame_NNNNN.png); with `keep`, also return their values in order, [T·H·W·3].
+/// (frame_NNNNN.png; a rendered face's masks into `masks/mask_NNNNN.png`); with `keep`, also
+/// return their values in order, [T·H·W·3]; and the pixels that are skin in every frame
+/// (rendered faces only).
 pub fn write_frames(
     plan: &Plan,
     lookup: &Lookup,
@@ -51,8 +59,13 @@ pub fn write_frames(
     keep: bool,
     frames_dir: &Path,
     bar: &indicatif::ProgressBar,
-) -> Result<Vec<f32>> {
-    let n = plan.source.size;
+) -> Result<(Vec<f32>, Option<Vec<bool>>)> {
+    let n = plan.side();
+    let masks = masks_dir(frames_dir);
+    if plan.face.is_some() {
+        std::fs::create_dir_all(&masks).map_err(|e| Error::io(&masks, e))?;
+    }
+    let masks = &masks;
     let threads = std::thread::available_parallelism()
         .map(|v| v.get())
         .unwrap_or(1)
@@ -66,18 +79,27 @@ pub fn write_frames(
         let handles: Vec<_> = (0..threads)
             .map(|w| {
                 scope.spawn(move || -> Result<Kept> {
-                    let mut kept = Vec::new();
+                    let (mut kept, mut every): Kept = (Vec::new(), None);
                     for k in (w..frames).step_by(threads) {
-                        let f = plan.frame(k, lookup);
+                        let (f, mask) = plan.frame(k, lookup);
                         let path = frames_dir.join(format!("frame_{k:05}.png"));
                         std::fs::write(&path, encode_frame(&f, n, bits)?)
                             .map_err(|e| Error::io(&path, e))?;
+                        if let Some(m) = mask {
+                            let path = masks.join(format!("mask_{k:05}.png"));
+                            std::fs::write(&path, mask_png(&m, n)?)
+                                .map_err(|e| Error::io(&path, e))?;
+                            every = Some(match every {
+                                None => m,
+                                Some(e) => e.iter().zip(&m).map(|(a, b)| *a && *b).collect(),
+                            });
+                        }
                         if keep {
                             kept.push((k, f));
                         }
                         bar.inc(1);
                     }
-                    Ok(kept)
+                    Ok((kept, every))
                 })
             })
             .collect();
@@ -89,12 +111,20 @@ pub fn write_frames(
             })
             .collect()
     });
+    let mut every: Option<Vec<bool>> = None;
     for c in chunks {
-        for (k, f) in c? {
+        let (kept, mask) = c?;
+        for (k, f) in kept {
             values[k * n * n * 3..(k + 1) * n * n * 3].copy_from_slice(&f);
         }
+        if let Some(m) = mask {
+            every = Some(match every {
+                None => m,
+                Some(e) => e.iter().zip(&m).map(|(a, b)| *a && *b).collect(),
+            });
+        }
     }
-    Ok(values)
+    Ok((values, every))
 }
 
 /// `video.npy`: float32 [T, H, W, 3], the frames' values.
@@ -122,16 +152,18 @@ pub fn write_ppg_csv(root: &Path, fps: f64, ppg: &[f64], scale: &[f64]) -> Resul
     write_atomic(&root.join("ppg.csv"), csv.as_bytes())
 }
 
-/// `mask.png`: the skin pixels a pulse tool should average over.
-pub fn write_mask(root: &Path, mask: &[bool], n: usize) -> Result<()> {
+/// A mask as PNG bytes (255 inside).
+fn mask_png(mask: &[bool], n: usize) -> Result<Vec<u8>> {
     let mask_img = image::GrayImage::from_raw(
         n as u32,
         n as u32,
         mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
     )
     .ok_or_else(|| Error::Internal("mask buffer".into()))?;
-    write_atomic(
-        &root.join("mask.png"),
-        &crate::io::png_bytes(mask_img.into())?,
-    )
+    crate::io::png_bytes(mask_img.into())
+}
+
+/// `mask.png`: the skin pixels a pulse tool should average over.
+pub fn write_mask(root: &Path, mask: &[bool], n: usize) -> Result<()> {
+    write_atomic(&root.join("mask.png"), &mask_png(mask, n)?)
 }

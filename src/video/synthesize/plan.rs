@@ -100,6 +100,9 @@ pub struct Job {
     pub bits: u8,
     #[serde(default)]
     pub npy: bool,
+    /// Also write `video.mkv` (lossless FFV1, through ffmpeg).
+    #[serde(default)]
+    pub encode: bool,
     #[serde(default = "default_path")]
     pub path: RenderPath,
     #[serde(default = "default_table")]

@@ -1,0 +1,297 @@
+//! Faces rendered on the mesh: `bench --only face-pulse` (does the pulse survive rendering and
+//! head motion? POS and GREEN per Fitzpatrick type and recording), `bench --only face-speed`
+//! (frames per second and ms per stage at 128 px with motion and PNG writes) and
+//! `bench --only contact-sheet` (six skin types × three poses, one PNG).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::render::pose::Pose;
+use crate::scene::Scene;
+use crate::simulate::{Layout, SimulateOptions, Simulator};
+use crate::video::pulse::{HrEstimator, Method};
+use crate::video::synthesize::colour::{RgbTable, Spectral, map_ranges};
+use crate::video::synthesize::face::FacePlan;
+use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
+use crate::video::synthesize::sources::Source;
+
+fn manifest_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// One row of the face pulse table.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FacePulseRow {
+    pub skin_type: String,
+    pub ppg: String,
+    pub method: Method,
+    pub hr_mae_bpm: f64,
+    pub waveform_r: Option<f64>,
+    pub snr_db: Option<f64>,
+}
+
+/// One simulated albedo per type I–VI in the mesh layout (seed 2027, 128 px), each rendered
+/// `seconds` at 30 fps with `configs/video_face.toml` (webcam, head motion) from both shipped
+/// recordings; POS and GREEN read back through `pulse`'s trace (per-frame masks).
+pub fn face_pulse(seconds: f64) -> Result<(Vec<FacePulseRow>, f64)> {
+    let root = std::env::temp_dir().join(format!("biofacenet-face-pulse-{}", std::process::id()));
+    let sim_dir = root.join("sim");
+    let truths = crate::simulate::simulate(
+        &sim_dir,
+        &Scene::default(),
+        &SimulateOptions {
+            count: 6,
+            size: 128,
+            seed: 2027,
+            force: true,
+            progress: false,
+            layout: Layout::Mesh,
+        },
+    )?;
+    let started = Instant::now();
+    let mut rows = Vec::new();
+    for (i, t) in truths.iter().enumerate() {
+        for rec in ["heartpy_data2_117hz", "heartpy_data3_100hz"] {
+            let job = Job {
+                out: root.join("v"),
+                ppg: manifest_dir()
+                    .join("data/ppg")
+                    .join(format!("{rec}.csv"))
+                    .display()
+                    .to_string(),
+                ppg_rate: None,
+                truth: Some(sim_dir.join(&t.id)),
+                albedo: None,
+                checkpoint: None,
+                scene: Some(manifest_dir().join("configs/video_face.toml")),
+                seed: Some(i as u64),
+                fps: 30.0,
+                seconds,
+                size: None,
+                modulation: Modulation::Depth {
+                    depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
+                },
+                bits: 8,
+                npy: false,
+                encode: false,
+                path: RenderPath::Auto,
+                table_size: 128,
+            };
+            crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
+            let rgb = crate::video::trace::mean_rgb(&job.out, None)?;
+            let gt = crate::video::ppg::PpgSource::Csv {
+                path: job.out.join("ppg.csv"),
+                rate_hz: None,
+            }
+            .at_rate(job.fps, rgb.len())?;
+            for m in [Method::Pos, Method::Green] {
+                let r = crate::video::pulse::analyse(
+                    &rgb,
+                    job.fps,
+                    m,
+                    Some(&gt),
+                    HrEstimator::Harmonic,
+                )?;
+                let met = r
+                    .metrics
+                    .ok_or_else(|| Error::Internal("metrics with a ground truth".into()))?;
+                rows.push(FacePulseRow {
+                    skin_type: crate::simulate::FITZPATRICK_NAMES[t.skin_type as usize - 1].into(),
+                    ppg: rec.into(),
+                    method: m,
+                    hr_mae_bpm: met.hr_mae_bpm,
+                    waveform_r: met.waveform_pearson_r,
+                    snr_db: met.snr_db_mean,
+                });
+            }
+            std::fs::remove_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
+        }
+    }
+    let took = started.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&root);
+    Ok((rows, took))
+}
+
+pub fn face_pulse_markdown(rows: &[FacePulseRow]) -> String {
+    let mut s = String::from(
+        "| type | PPG | method | HR MAE (BPM) | \\|r\\| | SNR (dB) |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {:?} | {:.2} | {} | {} |\n",
+            r.skin_type,
+            r.ppg,
+            r.method,
+            r.hr_mae_bpm,
+            r.waveform_r
+                .map_or("—".into(), |v| format!("{:.2}", v.abs())),
+            r.snr_db.map_or("—".into(), |v| format!("{v:.2}")),
+        );
+    }
+    s
+}
+
+/// The paper-length clip: `frames` frames at 128 px with head motion and PNG writes, through
+/// `synthesize` (both cores), and the per-frame cost of each stage measured alone (one core).
+pub fn face_speed(frames: usize) -> Result<String> {
+    let root = std::env::temp_dir().join(format!("biofacenet-face-speed-{}", std::process::id()));
+    let sim_dir = root.join("sim");
+    crate::simulate::simulate(
+        &sim_dir,
+        &Scene::default(),
+        &SimulateOptions {
+            count: 3,
+            size: 128,
+            seed: 2027,
+            force: true,
+            progress: false,
+            layout: Layout::Mesh,
+        },
+    )?;
+    let job = Job {
+        out: root.join("v"),
+        ppg: manifest_dir()
+            .join("data/ppg/heartpy_data2_117hz.csv")
+            .display()
+            .to_string(),
+        ppg_rate: None,
+        truth: Some(sim_dir.join("sim_00002")),
+        albedo: None,
+        checkpoint: None,
+        scene: Some(manifest_dir().join("configs/video_face.toml")),
+        seed: Some(1),
+        fps: 30.0,
+        seconds: frames as f64 / 30.0,
+        size: None,
+        modulation: Modulation::Depth {
+            depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
+        },
+        bits: 8,
+        npy: false,
+        encode: false,
+        path: RenderPath::Auto,
+        table_size: 128,
+    };
+    let t0 = Instant::now();
+    let report =
+        crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
+    let whole = t0.elapsed().as_secs_f64();
+    // The stages alone, on one core.
+    let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    let spec = scene
+        .render
+        .clone()
+        .ok_or_else(|| Error::Internal("[render]".into()))?;
+    let source = Source::from_truth(&sim_dir.join("sim_00002"), &scene)?;
+    let spectral = Spectral::new(&source, scene.spectral.preset)?;
+    let scale = vec![1.0; 300];
+    let (m, b) = map_ranges(&source, &scale);
+    let table = RgbTable::build(&spectral, 128, m, b)?;
+    let plan = FacePlan::new(&spec, scale.len(), 1)?;
+    let look = |m: f64, b: f64| table.rgb(m, b);
+    let n = scale.len();
+    let t0 = Instant::now();
+    let mut sink = 0usize;
+    for k in 0..n {
+        sink += plan.fragments(k).0.tri.len();
+    }
+    let raster_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    let t0 = Instant::now();
+    let mut frames_rgb = Vec::new();
+    for k in 0..n {
+        let f = plan.frame(k, &source, 1.0, &look);
+        sink += f.skin.len();
+        if k < 4 {
+            frames_rgb.push(f.rgb);
+        }
+    }
+    let frame_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    let t0 = Instant::now();
+    for k in 0..n {
+        let f = &frames_rgb[k % frames_rgb.len()];
+        let img: Vec<u8> = f
+            .iter()
+            .map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8)
+            .collect();
+        let im = image::RgbImage::from_raw(128, 128, img)
+            .ok_or_else(|| Error::Internal("frame".into()))?;
+        sink += crate::io::png_bytes(im.into())?.len();
+    }
+    let png_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    std::hint::black_box(sink);
+    let _ = std::fs::remove_dir_all(&root);
+    Ok(format!(
+        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {png_ms:.3} |\n",
+        report.frames,
+        report.size,
+        report.frames as f64 / whole,
+    ))
+}
+
+/// Six skin types (simulated in the mesh layout, seed 2027) × three poses, rendered under
+/// `configs/video_face.toml`'s light at 128 px, into one PNG (sRGB, 8 bit).
+pub fn contact_sheet(out: &Path) -> Result<PathBuf> {
+    let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    let mut spec = scene
+        .render
+        .clone()
+        .ok_or_else(|| Error::Internal("[render]".into()))?;
+    // Black behind each face: the sheet exposes every face alone, the background with it.
+    spec.background = [0.0; 3];
+    let sim = Simulator::new(128, &Scene::default())?.with_layout(Layout::Mesh)?;
+    let poses = [
+        Pose::default(),
+        Pose {
+            yaw_deg: 25.0,
+            pitch_deg: 5.0,
+            ..Pose::default()
+        },
+        Pose {
+            yaw_deg: -20.0,
+            pitch_deg: -8.0,
+            roll_deg: 6.0,
+            ..Pose::default()
+        },
+    ];
+    let mut plan = FacePlan::new(&spec, 1, 0)?;
+    let side = spec.size;
+    let mut sheet = image::RgbImage::new((side * 6) as u32, (side * 3) as u32);
+    for ty in 0..6 {
+        let sample = sim.sample(2027, ty)?;
+        let source = Source::from_sample(&sample, 128, &scene)?;
+        let spectral = Spectral::new(&source, scene.spectral.preset)?;
+        // Each face exposed alone (its skin's mean linear luminance 0.18, as the webcam scene).
+        let look = |m: f64, b: f64| spectral.rgb(m, b);
+        for (row, pose) in poses.iter().enumerate() {
+            plan.poses = vec![*pose];
+            let f = plan.frame(0, &source, 1.0, &look);
+            let (mut y, mut cnt) = (0.0, 0usize);
+            for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
+                y += 0.2126 * f.rgb[k * 3] + 0.7152 * f.rgb[k * 3 + 1] + 0.0722 * f.rgb[k * 3 + 2];
+                cnt += 1;
+            }
+            let gain = (0.18 / (y / cnt.max(1) as f64).max(1e-6)).min(64.0);
+            for py in 0..side {
+                for px in 0..side {
+                    let k = (py * side + px) * 3;
+                    let c: [u8; 3] = std::array::from_fn(|ch| {
+                        let v = crate::physics::image::linear_to_srgb(
+                            (f.rgb[k + ch] * gain).clamp(0.0, 1.0),
+                        );
+                        (v * 255.0).round() as u8
+                    });
+                    sheet.put_pixel(
+                        (ty * side + px) as u32,
+                        (row * side + py) as u32,
+                        image::Rgb(c),
+                    );
+                }
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let path = out.join("contact_sheet.png");
+    crate::io::write_atomic(&path, &crate::io::png_bytes(sheet.into())?)?;
+    Ok(path)
+}

@@ -1,0 +1,202 @@
+//! Spherical-harmonics shading with 9 coefficients per colour channel, in DECA's conventions
+//! (Feng et al. 2021, `decalib/utils/renderer.py`, `SRenderY.add_SHlight`; the shading model
+//! of Wang et al. 2022, eq. 1): basis order 1, x, y, z, xy, xz, yz, x² − y², 3z² − 1 of the
+//! unit normal (x right, y up, z toward the camera), each times DECA's constant factor
+//! (the Ramamoorthi–Hanrahan irradiance constants), and shading_c = Σ_k coeff[k][c] · basis_k.
+
+use std::f64::consts::PI;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// DECA's `constant_factor`, in basis order.
+pub fn deca_constants() -> [f64; 9] {
+    let c1 = (2.0 * PI / 3.0) * (3.0 / (4.0 * PI)).sqrt();
+    let c2 = (PI / 4.0) * 3.0 * (5.0 / (12.0 * PI)).sqrt();
+    [
+        1.0 / (4.0 * PI).sqrt(),
+        c1,
+        c1,
+        c1,
+        c2,
+        c2,
+        c2,
+        (PI / 4.0) * 1.5 * (5.0 / (12.0 * PI)).sqrt(),
+        (PI / 4.0) * 0.5 * (5.0 / (4.0 * PI)).sqrt(),
+    ]
+}
+
+/// The 9 basis values of unit normal `n`, constants applied.
+pub fn basis(n: [f64; 3], k: &[f64; 9]) -> [f64; 9] {
+    let [x, y, z] = n;
+    [
+        k[0],
+        k[1] * x,
+        k[2] * y,
+        k[3] * z,
+        k[4] * x * y,
+        k[5] * x * z,
+        k[6] * y * z,
+        k[7] * (x * x - y * y),
+        k[8] * (3.0 * z * z - 1.0),
+    ]
+}
+
+/// 9 × RGB coefficients, DECA's layout ([9][3]).
+pub type Coefficients = [[f64; 3]; 9];
+
+/// The shading of unit normal `n` under `sh` (per channel, linear).
+pub fn shade(sh: &Coefficients, n: [f64; 3], k: &[f64; 9]) -> [f64; 3] {
+    let b = basis(n, k);
+    let mut out = [0.0; 3];
+    for (j, bj) in b.iter().enumerate() {
+        for c in 0..3 {
+            out[c] += sh[j][c] * bj;
+        }
+    }
+    out
+}
+
+/// `[render] sh`: a named preset or 9 RGB triples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ShSpec {
+    Preset(String),
+    Coefficients(Vec<[f64; 3]>),
+}
+
+impl Default for ShSpec {
+    fn default() -> Self {
+        ShSpec::Preset("frontal".into())
+    }
+}
+
+/// A white SH light: ambient `a` (shading a where only the constant term acts) plus a
+/// directional part of strength `d` toward unit direction `dir`.
+fn white(a: f64, d: f64, dir: [f64; 3]) -> Coefficients {
+    let k = deca_constants();
+    let mut c = [[0.0; 3]; 9];
+    let v = [
+        a / k[0],
+        d * dir[0] / k[1],
+        d * dir[1] / k[2],
+        d * dir[2] / k[3],
+    ];
+    for (j, vj) in v.iter().enumerate() {
+        c[j] = [*vj; 3];
+    }
+    c
+}
+
+impl ShSpec {
+    /// The coefficients. Presets (white light, shading about 1 on a frontal normal):
+    /// `ambient` (1 everywhere: albedo only), `frontal` (0.7 ambient + 0.3 from the camera,
+    /// a little above), `side` (0.6 ambient + 0.4 from the viewer's left and above).
+    pub fn coefficients(&self) -> Result<Coefficients> {
+        match self {
+            ShSpec::Preset(name) => match name.as_str() {
+                "ambient" => Ok(white(1.0, 0.0, [0.0, 0.0, 1.0])),
+                "frontal" => Ok(white(
+                    0.7,
+                    0.3,
+                    crate::render::mesh::normalize([0.0, 0.3, 1.0]),
+                )),
+                "side" => Ok(white(
+                    0.6,
+                    0.4,
+                    crate::render::mesh::normalize([-0.7, 0.3, 0.6]),
+                )),
+                other => Err(Error::invalid(
+                    "render.sh",
+                    format!("`ambient`, `frontal`, `side` or 9 [r, g, b] triples, got `{other}`"),
+                )),
+            },
+            ShSpec::Coefficients(v) => {
+                if v.len() != 9 || v.iter().flatten().any(|x| !x.is_finite()) {
+                    return Err(Error::invalid(
+                        "render.sh",
+                        format!("9 [r, g, b] triples of finite numbers, got {}", v.len()),
+                    ));
+                }
+                let mut c = [[0.0; 3]; 9];
+                c.copy_from_slice(v);
+                Ok(c)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shading_matches_decas_formula_on_sphere_normals() {
+        let k = deca_constants();
+        // DECA's constants, written out from their definitions.
+        let want = [
+            0.282_094_791_773_878_14,
+            1.023_326_707_946_488_3,
+            1.023_326_707_946_488_3,
+            1.023_326_707_946_488_3,
+            0.858_085_530_809_783_4,
+            0.858_085_530_809_783_4,
+            0.858_085_530_809_783_4,
+            0.429_042_765_404_891_7,
+            0.247_707_956_100_375_7,
+        ];
+        for j in 0..9 {
+            assert!((k[j] - want[j]).abs() < 1e-12, "constant {j}: {}", k[j]);
+        }
+        let sh: Coefficients =
+            std::array::from_fn(|j| [0.1 * j as f64 + 0.3, -0.05 * j as f64, 0.2]);
+        for i in 0..50 {
+            // A spiral of unit normals over the sphere.
+            let zc = 1.0 - 2.0 * (i as f64 + 0.5) / 50.0;
+            let r = (1.0 - zc * zc).sqrt();
+            let a = i as f64 * 2.399_963;
+            let n = [r * a.cos(), r * a.sin(), zc];
+            let [x, y, z] = n;
+            let b = [
+                1.0,
+                x,
+                y,
+                z,
+                x * y,
+                x * z,
+                y * z,
+                x * x - y * y,
+                3.0 * z * z - 1.0,
+            ];
+            let got = shade(&sh, n, &k);
+            for c in 0..3 {
+                let expect: f64 = (0..9).map(|j| sh[j][c] * b[j] * want[j]).sum();
+                assert!((got[c] - expect).abs() <= 1e-6, "normal {i} channel {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn presets_shade_a_frontal_normal_near_one_and_bad_specs_are_refused() {
+        let k = deca_constants();
+        let s = shade(
+            &ShSpec::default().coefficients().unwrap(),
+            [0.0, 0.0, 1.0],
+            &k,
+        );
+        assert!((0.9..1.05).contains(&s[0]), "{s:?}");
+        let a = shade(
+            &ShSpec::Preset("ambient".into()).coefficients().unwrap(),
+            [1.0, 0.0, 0.0],
+            &k,
+        );
+        assert!((a[1] - 1.0).abs() < 1e-12);
+        assert!(ShSpec::Preset("sunset".into()).coefficients().is_err());
+        assert!(
+            ShSpec::Coefficients(vec![[0.0; 3]; 4])
+                .coefficients()
+                .is_err()
+        );
+    }
+}

@@ -1,0 +1,163 @@
+//! The scene's `[render]`: each frame's pulsing UV albedo drawn on the face mesh under the
+//! frame's head pose, shaded by SH light (`crate::render`). The pulse lives in the albedo,
+//! before shading (Wang et al. 2022, eq. 1); the frame's skin mask comes from the rasteriser.
+
+use crate::error::Result;
+use crate::render::mesh::Mesh;
+use crate::render::pose::{Pose, walk};
+use crate::render::sh::Coefficients;
+use crate::render::spec::RenderSpec;
+use crate::render::{Camera, Frame, Renderer};
+use crate::video::synthesize::sources::Source;
+
+/// Linear RGB of the mesh where the UV map has no skin (eyes, mouth): dark, before shading.
+const NON_SKIN: [f64; 3] = [0.02, 0.015, 0.015];
+
+/// What stays fixed across a rendered video.
+pub struct FacePlan {
+    pub spec: RenderSpec,
+    pub mesh: Mesh,
+    pub camera: Camera,
+    pub sh: Coefficients,
+    pub poses: Vec<Pose>,
+}
+
+/// Bilinear lookup of `map` at pixel coordinates (x, y), weighted by the skin mask (so the
+/// face's edge takes no colour from outside the mask); None where no neighbour is skin.
+fn masked_bilinear(map: &[f64], mask: &[bool], n: usize, x: f64, y: f64) -> Option<f64> {
+    let max = (n - 1) as f64;
+    let (x, y) = (x.clamp(0.0, max), y.clamp(0.0, max));
+    let (x0, y0) = ((x as usize).min(n - 2), (y as usize).min(n - 2));
+    let (tx, ty) = (x - x0 as f64, y - y0 as f64);
+    let (mut v, mut w) = (0.0, 0.0);
+    for (dy, dx, wt) in [
+        (0, 0, (1.0 - tx) * (1.0 - ty)),
+        (0, 1, tx * (1.0 - ty)),
+        (1, 0, (1.0 - tx) * ty),
+        (1, 1, tx * ty),
+    ] {
+        let k = (y0 + dy) * n + x0 + dx;
+        if mask[k] {
+            v += wt * map[k];
+            w += wt;
+        }
+    }
+    (w > 1e-12).then(|| v / w)
+}
+
+/// Turn the SH light's direction (band 1: x, y, z) by `deg` about the vertical axis.
+fn turn(sh: &Coefficients, deg: f64) -> Coefficients {
+    let (s, c) = deg.to_radians().sin_cos();
+    let mut out = *sh;
+    for ch in 0..3 {
+        let (x, z) = (sh[1][ch], sh[3][ch]);
+        out[1][ch] = c * x + s * z;
+        out[3][ch] = -s * x + c * z;
+    }
+    out
+}
+
+impl FacePlan {
+    pub fn new(spec: &RenderSpec, frames: usize, seed: u64) -> Result<Self> {
+        let mesh = spec.load_mesh()?;
+        Ok(Self {
+            camera: spec.camera(&mesh),
+            sh: spec.sh.coefficients()?,
+            poses: walk(spec.motion.as_ref(), frames, seed),
+            spec: spec.clone(),
+            mesh,
+        })
+    }
+
+    fn renderer(&self) -> Renderer<'_> {
+        Renderer {
+            mesh: &self.mesh,
+            camera: self.camera,
+            side: self.spec.size,
+            supersample: self.spec.supersample,
+            background: self.spec.background,
+            non_skin: NON_SKIN,
+        }
+    }
+
+    /// Frame `k`'s rasterised samples and posed normals (the shading pass's input).
+    pub fn fragments(&self, k: usize) -> (crate::render::raster::Fragments, Vec<[f64; 3]>) {
+        self.renderer().fragments(&self.poses[k])
+    }
+
+    /// Frame `k` in linear RGB (no exposure, intensity or noise yet), its skin mask. `scale`
+    /// multiplies the blood map; `lookup` colours (fmel, fblood).
+    pub fn frame(
+        &self,
+        k: usize,
+        source: &Source,
+        scale: f64,
+        lookup: &dyn Fn(f64, f64) -> [f64; 3],
+    ) -> Frame {
+        let r = self.renderer();
+        let frags = r.fragments(&self.poses[k]);
+        let frames = self.poses.len().max(2) - 1;
+        let sh = if self.spec.light_drift_deg != 0.0 {
+            turn(
+                &self.sh,
+                self.spec.light_drift_deg * k as f64 / frames as f64,
+            )
+        } else {
+            self.sh
+        };
+        let n = source.size;
+        let albedo = |u: f64, v: f64| -> Option<[f64; 3]> {
+            let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
+            let (xn, yn) = (
+                (x.round().max(0.0) as usize).min(n - 1),
+                (y.round().max(0.0) as usize).min(n - 1),
+            );
+            if !source.mask[yn * n + xn] {
+                return None;
+            }
+            let m = masked_bilinear(&source.fmel, &source.mask, n, x, y)?;
+            let b = masked_bilinear(&source.fblood, &source.mask, n, x, y)?;
+            Some(lookup(m, b * scale))
+        };
+        r.shade(&frags, &sh, &albedo)
+    }
+
+    /// `poses.csv`: the head pose of every frame.
+    pub fn poses_csv(&self, fps: f64) -> String {
+        let mut csv = String::from("frame,time_s,yaw_deg,pitch_deg,roll_deg,tx_cm,ty_cm,tz_cm\n");
+        for (k, p) in self.poses.iter().enumerate() {
+            csv.push_str(&format!(
+                "{k},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
+                k as f64 / fps,
+                p.yaw_deg,
+                p.pitch_deg,
+                p.roll_deg,
+                p.t_cm[0],
+                p.t_cm[1],
+                p.t_cm[2]
+            ));
+        }
+        csv
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masked_bilinear_ignores_pixels_outside_the_mask() {
+        let map = [1.0, 100.0, 1.0, 100.0];
+        let mask = [true, false, true, false];
+        assert_eq!(masked_bilinear(&map, &mask, 2, 0.5, 0.5), Some(1.0));
+        assert_eq!(masked_bilinear(&map, &[false; 4], 2, 0.5, 0.5), None);
+    }
+
+    #[test]
+    fn turning_the_light_keeps_its_strength() {
+        let mut sh = [[0.0; 3]; 9];
+        sh[3] = [1.0; 3];
+        let t = turn(&sh, 90.0);
+        assert!((t[1][0] - 1.0).abs() < 1e-12 && t[3][0].abs() < 1e-12);
+    }
+}
