@@ -244,6 +244,12 @@ fn bad_input_is_refused_clearly_and_leaves_nothing() {
         "[render]\n[render.motion]\nstep_deg = -1.0\n",
     );
     let render_and_uv_motion = write(&f, "render_uv.toml", "[render]\n[video.motion]\n");
+    let missing_bg = f.s("no_such_background.png");
+    let render_bg = write(
+        &f,
+        "render_bg.toml",
+        &format!("[render]\nbackground_image = {missing_bg:?}\n"),
+    );
     let no_uv_obj = write(&f, "no_uv.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
     let nan_obj = write(
         &f,
@@ -831,6 +837,24 @@ fn bad_input_is_refused_clearly_and_leaves_nothing() {
             ],
             &["video.motion", "[render.motion]"],
             &[&o("r4")],
+        ),
+        case(
+            "render background image missing",
+            &[
+                "synthesize",
+                "--truth",
+                &truth,
+                "--ppg",
+                "synthetic:hr=70",
+                "--scene",
+                &render_bg,
+                "--seconds",
+                "2",
+                "--out",
+                &o("r8"),
+            ],
+            &["no_such_background.png", "background image"],
+            &[&o("r8")],
         ),
         case(
             "mesh without UVs",

@@ -31,6 +31,7 @@ fn renderer(m: &Mesh, camera: Camera, side: usize) -> Renderer<'_> {
         side,
         supersample: 1,
         background: [0.0; 3],
+        background_image: None,
         non_skin: [0.0; 3],
     }
 }
@@ -257,4 +258,35 @@ fn a_uv_seam_renders_without_cracks() {
         .count();
     assert_eq!(holes, 0);
     assert_eq!(covered(&r), 32 * 32);
+}
+
+#[test]
+fn pixels_off_the_mesh_show_the_background_image() {
+    let m = mesh(
+        vec![[-2.0, -2.0, 0.0], [2.0, -2.0, 0.0], [0.0, 2.0, 0.0]],
+        vec![[0.5, 0.5]],
+        vec![[0, 1, 2]],
+        vec![[0, 0, 0]],
+    );
+    let side = 16;
+    let img: Vec<f64> = (0..side * side * 3)
+        .map(|i| (i % 97) as f64 / 97.0)
+        .collect();
+    let mut r = renderer(&m, Camera::Orthographic { px_per_cm: 2.0 }, side);
+    r.background_image = Some(&img);
+    let frame = r.shade(&r.fragments(&Pose::default()), &ambient(), &|_, _| {
+        Some([0.9; 3])
+    });
+    let (f, _) = r.fragments(&Pose::default());
+    let (mut off, mut on) = (0, 0);
+    for k in 0..side * side {
+        if f.tri[k] == biofacenet::render::raster::NONE {
+            off += 1;
+            assert_eq!(&frame.rgb[k * 3..k * 3 + 3], &img[k * 3..k * 3 + 3]);
+        } else {
+            on += 1;
+            assert!((frame.rgb[k * 3] - 0.9).abs() < 1e-12);
+        }
+    }
+    assert!(off > 100 && on > 10, "{off} off, {on} on the mesh");
 }

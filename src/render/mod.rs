@@ -4,8 +4,8 @@
 //! normal per sample, asks the caller for the albedo at that UV (linear RGB: the pulse lives
 //! there, before shading) and multiplies it by 9-coefficient SH shading (`sh`).
 //!
-//! Imports only the plumbing; `scene` holds its `[render]` table and `video::synthesize`
-//! drives it.
+//! Imports only the plumbing and `physics` (the sRGB curve); `scene` holds its `[render]`
+//! table and `video::synthesize` drives it.
 
 pub mod mesh;
 pub mod pose;
@@ -92,6 +92,8 @@ pub struct Renderer<'a> {
     pub side: usize,
     pub supersample: usize,
     pub background: [f64; 3],
+    /// A background image instead, linear RGB [side²·3] at the frame's size.
+    pub background_image: Option<&'a [f64]>,
     /// The shading of pixels the mesh covers where the albedo has no skin (eyes, mouth).
     pub non_skin: [f64; 3],
 }
@@ -142,7 +144,14 @@ impl Renderer<'_> {
                 for sy in 0..s {
                     for sx in 0..s {
                         let q = (py * s + sy) * frag.side + px * s + sx;
-                        let (c, on_skin) = self.sample(frag, normals, q, sh, &k, albedo);
+                        let bg = match self.background_image {
+                            Some(img) => {
+                                let i = (py * n + px) * 3;
+                                [img[i], img[i + 1], img[i + 2]]
+                            }
+                            None => self.background,
+                        };
+                        let (c, on_skin) = self.sample(frag, normals, q, sh, &k, albedo, bg);
                         skin[py * n + px] &= on_skin;
                         for ch in 0..3 {
                             acc[ch] += c[ch] * weight;
@@ -156,6 +165,7 @@ impl Renderer<'_> {
     }
 
     /// One sample's colour and whether it is skin that faces the camera.
+    #[allow(clippy::too_many_arguments)] // the shading pass's inputs, each used once
     fn sample(
         &self,
         frag: &Fragments,
@@ -164,10 +174,11 @@ impl Renderer<'_> {
         sh: &Coefficients,
         k: &[f64; 9],
         albedo: &dyn Fn(f64, f64) -> Option<[f64; 3]>,
+        background: [f64; 3],
     ) -> ([f64; 3], bool) {
         let t = frag.tri[q];
         if t == NONE {
-            return (self.background, false);
+            return (background, false);
         }
         let b = frag.bary[q];
         let (pt, ut) = (self.mesh.tris[t as usize], self.mesh.uv_tris[t as usize]);

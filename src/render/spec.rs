@@ -38,6 +38,8 @@ pub struct RenderSpec {
     pub fill: f64,
     /// Linear RGB behind the face.
     pub background: [f64; 3],
+    /// An image behind the face instead (sRGB-encoded PNG or JPEG, resized to the frame).
+    pub background_image: Option<PathBuf>,
     /// Samples per pixel side (1: one sample at each pixel's centre).
     pub supersample: usize,
     /// A preset (`ambient`, `frontal`, `side`) or 9 [r, g, b] triples in DECA's order.
@@ -59,6 +61,7 @@ impl Default for RenderSpec {
             distance_cm: 60.0,
             fill: 0.9,
             background: [0.0; 3],
+            background_image: None,
             supersample: 1,
             sh: ShSpec::default(),
             motion: None,
@@ -124,6 +127,24 @@ impl RenderSpec {
             }
         }
         self.sh.coefficients().map(|_| ())
+    }
+
+    /// The background image in linear RGB [size²·3], resized to the frame (bilinear).
+    pub fn load_background(&self) -> Result<Option<Vec<f64>>> {
+        let Some(p) = &self.background_image else {
+            return Ok(None);
+        };
+        let img = image::open(p)
+            .map_err(|e| Error::input(p, format!("a background image, PNG or JPEG ({e})")))?
+            .to_rgb32f();
+        let n = self.size as u32;
+        let img = image::imageops::resize(&img, n, n, image::imageops::FilterType::Triangle);
+        Ok(Some(
+            img.into_raw()
+                .into_iter()
+                .map(|v| crate::physics::image::srgb_to_linear(v.clamp(0.0, 1.0) as f64))
+                .collect(),
+        ))
     }
 
     /// The mesh it names (or the embedded one), centred on its bounding box in x and y.

@@ -20,6 +20,8 @@ pub struct FacePlan {
     pub camera: Camera,
     pub sh: Coefficients,
     pub poses: Vec<Pose>,
+    /// `background_image` in linear RGB at the frame's size.
+    pub background: Option<Vec<f64>>,
 }
 
 /// Bilinear lookup of `map` at pixel coordinates (x, y), weighted by the skin mask (so the
@@ -64,6 +66,7 @@ impl FacePlan {
             camera: spec.camera(&mesh),
             sh: spec.sh.coefficients()?,
             poses: walk(spec.motion.as_ref(), frames, seed),
+            background: spec.load_background()?,
             spec: spec.clone(),
             mesh,
         })
@@ -76,6 +79,7 @@ impl FacePlan {
             side: self.spec.size,
             supersample: self.spec.supersample,
             background: self.spec.background,
+            background_image: self.background.as_deref(),
             non_skin: NON_SKIN,
         }
     }
