@@ -615,6 +615,11 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
                 video::speed_markdown(&by_size),
                 video::speed_markdown(&by_table)
             );
+            // Faces rendered on the mesh: the paper-length clip, whole and per stage.
+            print!(
+                "\n{}",
+                crate::bench::face::face_speed(if quick { 300 } else { 2100 })?
+            );
         }
         "curves" => {
             let run = a
