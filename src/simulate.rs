@@ -407,25 +407,7 @@ impl Simulator {
 impl Simulator {
     /// The light spectrum, camera sensitivities and camera-to-sRGB matrix a truth record names.
     fn truth_light_camera(&self, t: &Truth) -> Result<LightCamera> {
-        let w: [f64; N_ILLUMINANTS] = t.light_weights.clone().try_into().map_err(|_| {
-            Error::invalid(
-                "light_weights",
-                format!("{N_ILLUMINANTS} mixture weights in {}", t.id),
-            )
-        })?;
-        let e = self.light.mixture(&w, t.cct_k);
-        let s = match (&t.camera_b, &t.camera_name) {
-            (Some(b), _) => self.pca.sensitivities(*b, &self.grid),
-            (None, Some(name)) => {
-                camera::named_sensitivities(&self.db, self.db.find(name)?, &self.grid, true)
-            }
-            (None, None) => {
-                return Err(Error::invalid(
-                    "camera",
-                    format!("camera_b or camera_name in {}", t.id),
-                ));
-            }
-        };
+        let (e, s) = truth_spectra(t, &self.light, &self.db, &self.pca, &self.grid)?;
         let t_mat = camera::t_matrix(&s, &self.cmf)?;
         Ok((e, s, t_mat))
     }
@@ -448,6 +430,33 @@ impl Simulator {
         }
         Ok((visible, skin))
     }
+}
+
+/// The light spectrum and camera sensitivities a truth record names, on `grid`.
+fn truth_spectra(
+    truth: &Truth,
+    light: &LightBasis,
+    db: &CameraDatabase,
+    pca: &CameraPca,
+    grid: &Grid,
+) -> Result<(Vec<f64>, Rgb<Vec<f64>>)> {
+    let weights: [f64; N_ILLUMINANTS] =
+        truth.light_weights.clone().try_into().map_err(|_| {
+            Error::invalid("light_weights", format!("{N_ILLUMINANTS} light weights"))
+        })?;
+    let cam = match (&truth.camera_name, truth.camera_b) {
+        (Some(n), _) => camera::named_sensitivities(db, db.find(n)?, grid, true),
+        (None, Some(b)) => pca.sensitivities(b, grid),
+        (None, None) => return Err(Error::invalid("camera", "a camera_name or camera_b")),
+    };
+    Ok((light.mixture(&weights, truth.cct_k), cam))
+}
+
+/// The light spectrum and camera of a simulated truth record, on `grid`.
+pub fn light_and_camera(truth: &Truth, grid: &Grid) -> Result<(Vec<f64>, Rgb<Vec<f64>>)> {
+    let db = CameraDatabase::load()?;
+    let pca = CameraPca::compute(&db, PcaVariant::Biofaces)?;
+    truth_spectra(truth, &LightBasis::new(grid)?, &db, &pca, grid)
 }
 
 /// The seed, scene, size and layout a simulated set was made with (its `manifest.json`), or

@@ -20,6 +20,52 @@ fn manifest_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// `count` albedos in the mesh layout (seed 2027, 128 px) into `dir`.
+fn mesh_samples(dir: &Path, count: usize) -> Result<Vec<crate::simulate::Truth>> {
+    crate::simulate::simulate(
+        dir,
+        &Scene::default(),
+        &SimulateOptions {
+            count,
+            size: 128,
+            seed: 2027,
+            force: true,
+            progress: false,
+            layout: Layout::Mesh,
+        },
+    )
+}
+
+/// A `configs/video_face.toml` video of simulated sample `truth` at 30 fps from the shipped
+/// recording `recording`, ±5 % blood, 8-bit frames.
+fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f64) -> Job {
+    Job {
+        out,
+        ppg: manifest_dir()
+            .join("data/ppg")
+            .join(format!("{recording}.csv"))
+            .display()
+            .to_string(),
+        ppg_rate: None,
+        truth: Some(truth),
+        albedo: None,
+        checkpoint: None,
+        scene: Some(manifest_dir().join("configs/video_face.toml")),
+        seed: Some(seed),
+        fps: 30.0,
+        seconds,
+        size: None,
+        modulation: Modulation::Depth {
+            depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
+        },
+        bits: 8,
+        npy: false,
+        encode: false,
+        path: RenderPath::Auto,
+        table_size: 128,
+    }
+}
+
 /// One row of the face pulse table.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct FacePulseRow {
@@ -37,47 +83,12 @@ pub struct FacePulseRow {
 pub fn face_pulse(seconds: f64) -> Result<(Vec<FacePulseRow>, f64)> {
     let root = std::env::temp_dir().join(format!("biofacenet-face-pulse-{}", std::process::id()));
     let sim_dir = root.join("sim");
-    let truths = crate::simulate::simulate(
-        &sim_dir,
-        &Scene::default(),
-        &SimulateOptions {
-            count: 6,
-            size: 128,
-            seed: 2027,
-            force: true,
-            progress: false,
-            layout: Layout::Mesh,
-        },
-    )?;
+    let truths = mesh_samples(&sim_dir, 6)?;
     let started = Instant::now();
     let mut rows = Vec::new();
     for (i, t) in truths.iter().enumerate() {
         for rec in ["heartpy_data2_117hz", "heartpy_data3_100hz"] {
-            let job = Job {
-                out: root.join("v"),
-                ppg: manifest_dir()
-                    .join("data/ppg")
-                    .join(format!("{rec}.csv"))
-                    .display()
-                    .to_string(),
-                ppg_rate: None,
-                truth: Some(sim_dir.join(&t.id)),
-                albedo: None,
-                checkpoint: None,
-                scene: Some(manifest_dir().join("configs/video_face.toml")),
-                seed: Some(i as u64),
-                fps: 30.0,
-                seconds,
-                size: None,
-                modulation: Modulation::Depth {
-                    depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
-                },
-                bits: 8,
-                npy: false,
-                encode: false,
-                path: RenderPath::Auto,
-                table_size: 128,
-            };
+            let job = face_job(root.join("v"), rec, sim_dir.join(&t.id), i as u64, seconds);
             crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
             let rgb = crate::video::trace::mean_rgb(&job.out, None)?;
             let gt = crate::video::ppg::PpgSource::Csv {
@@ -137,42 +148,14 @@ pub fn face_pulse_markdown(rows: &[FacePulseRow]) -> String {
 pub fn face_speed(frames: usize) -> Result<String> {
     let root = std::env::temp_dir().join(format!("biofacenet-face-speed-{}", std::process::id()));
     let sim_dir = root.join("sim");
-    crate::simulate::simulate(
-        &sim_dir,
-        &Scene::default(),
-        &SimulateOptions {
-            count: 3,
-            size: 128,
-            seed: 2027,
-            force: true,
-            progress: false,
-            layout: Layout::Mesh,
-        },
-    )?;
-    let job = Job {
-        out: root.join("v"),
-        ppg: manifest_dir()
-            .join("data/ppg/heartpy_data2_117hz.csv")
-            .display()
-            .to_string(),
-        ppg_rate: None,
-        truth: Some(sim_dir.join("sim_00002")),
-        albedo: None,
-        checkpoint: None,
-        scene: Some(manifest_dir().join("configs/video_face.toml")),
-        seed: Some(1),
-        fps: 30.0,
-        seconds: frames as f64 / 30.0,
-        size: None,
-        modulation: Modulation::Depth {
-            depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
-        },
-        bits: 8,
-        npy: false,
-        encode: false,
-        path: RenderPath::Auto,
-        table_size: 128,
-    };
+    mesh_samples(&sim_dir, 3)?;
+    let job = face_job(
+        root.join("v"),
+        "heartpy_data2_117hz",
+        sim_dir.join("sim_00002"),
+        1,
+        frames as f64 / 30.0,
+    );
     let t0 = Instant::now();
     let report =
         crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;

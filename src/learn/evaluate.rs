@@ -550,8 +550,8 @@ fn same_truth(a: &crate::simulate::Truth, b: &crate::simulate::Truth) -> bool {
 type Visibility = (usize, Option<(usize, usize)>);
 
 /// Re-render each image of a simulated set (its manifest's seed and scene) to count the skin
-/// pixels where a 20 % change of blood shows in 8 bits (`Simulator::blood_visible`), two
-/// images at a time.
+/// pixels where a 20 % change of blood shows in 8 bits (`Simulator::blood_visible`), on every
+/// core.
 /// An image whose re-rendered truth differs from its stored one is left without a count.
 fn fill_blood_visibility(dir: &Path, data: &mut Dataset) -> Result<()> {
     let Some((seed, scene, size, layout)) = manifest_seed_scene(dir)? else {
@@ -565,33 +565,24 @@ fn fill_blood_visibility(dir: &Path, data: &mut Dataset) -> Result<()> {
         .filter(|(_, it)| it.truth.is_some())
         .filter_map(|(j, it)| Some((j, it.id.strip_prefix("sim_")?.parse().ok()?)))
         .collect();
-    let count = |part: &[(usize, usize)]| -> Result<Vec<Visibility>> {
-        part.iter()
-            .map(|&(j, index)| {
-                let sample = sim.sample(seed, index)?;
-                let same = data.items[j]
-                    .truth
-                    .as_ref()
-                    .is_some_and(|t| same_truth(&t.meta, &sample.truth));
-                let visible = if same {
-                    Some(sim.blood_visible(&sample, BLOOD_VISIBLE_FACTOR)?)
-                } else {
-                    None
-                };
-                Ok((j, visible))
-            })
-            .collect()
-    };
-    let (a, b) = jobs.split_at(jobs.len() / 2);
-    let (ra, rb) = std::thread::scope(|s| {
-        let h = s.spawn(|| count(a));
-        let rb = count(b);
-        let ra = h
-            .join()
-            .unwrap_or_else(|_| Err(Error::Internal("visibility thread panicked".into())));
-        (ra, rb)
-    });
-    for (j, v) in ra?.into_iter().chain(rb?) {
+    use rayon::prelude::*;
+    let counts = jobs
+        .par_iter()
+        .map(|&(j, index)| {
+            let sample = sim.sample(seed, index)?;
+            let same = data.items[j]
+                .truth
+                .as_ref()
+                .is_some_and(|t| same_truth(&t.meta, &sample.truth));
+            let visible = if same {
+                Some(sim.blood_visible(&sample, BLOOD_VISIBLE_FACTOR)?)
+            } else {
+                None
+            };
+            Ok((j, visible))
+        })
+        .collect::<Result<Vec<Visibility>>>()?;
+    for (j, v) in counts {
         if let Some(t) = data.items[j].truth.as_mut() {
             t.blood_visible = v;
         }

@@ -26,14 +26,15 @@ fn tempdir_for(video: &Path) -> Result<Scratch> {
     Ok(Scratch(dir))
 }
 
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to).map_err(|e| Error::io(to, e))?;
-    for e in std::fs::read_dir(from).map_err(|e| Error::io(from, e))? {
-        let p = e.map_err(|e| Error::io(from, e))?.path();
-        let dest = to.join(p.file_name().unwrap_or_default());
-        std::fs::copy(&p, &dest).map_err(|e| Error::io(&p, e))?;
-    }
-    Ok(())
+/// The PNG files of `dir`, sorted by name.
+fn png_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
+        .collect();
+    files.sort();
+    Ok(files)
 }
 
 /// Read a mask PNG that must be `w`×`h`.
@@ -65,12 +66,7 @@ fn frame_masks(video: &Path, frames: usize) -> Result<Option<Vec<PathBuf>>> {
     if !dir.is_dir() {
         return Ok(None);
     }
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(|e| Error::io(&dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
-        .collect();
-    files.sort();
+    let files = png_files(&dir)?;
     if files.len() != frames {
         return Err(Error::input(
             &dir,
@@ -95,34 +91,9 @@ fn mean_over(frame: &[f32], skin: &[bool], origin: &Path) -> Result<[f64; 3]> {
     Ok(acc.map(|v| v / count as f64))
 }
 
-/// Per-frame mean RGB over a mask, from a frames folder or a (T, H, W, 3) .npy. The mask is
-/// `mask`, else one mask per frame in `masks/` (a rendered face), else `mask.png`, else every
-/// pixel not black in the first frame.
-pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
-    if crate::video::ffmpeg::is_video_file(video) {
-        // Decoded into a folder beside nothing: masks are looked up beside the file.
-        let tmp = tempdir_for(video)?;
-        crate::video::ffmpeg::decode(video, &tmp.0)?;
-        let mask = mask.map(Path::to_path_buf).or_else(|| {
-            let m = video.with_file_name("mask.png");
-            m.is_file().then_some(m)
-        });
-        let masks = video.with_file_name("masks");
-        if masks.is_dir() {
-            let link = tmp.0.join("masks");
-            copy_dir(&masks, &link)?;
-        }
-        let frames = tmp.0.join("frames");
-        std::fs::create_dir_all(&frames).map_err(|e| Error::io(&frames, e))?;
-        for e in std::fs::read_dir(&tmp.0).map_err(|e| Error::io(&tmp.0, e))? {
-            let p = e.map_err(|e| Error::io(&tmp.0, e))?.path();
-            if p.extension().is_some_and(|x| x == "png") {
-                let to = frames.join(p.file_name().unwrap_or_default());
-                std::fs::rename(&p, &to).map_err(|e| Error::io(&p, e))?;
-            }
-        }
-        return mean_rgb(&tmp.0, mask.as_deref());
-    }
+/// A video's frames as (h, w, values [H·W·3]): a folder of PNG frames (or its `frames/`) or a
+/// (T, H, W, 3) .npy.
+fn load_frames(video: &Path) -> Result<Vec<(usize, usize, Vec<f32>)>> {
     let mut frames: Vec<(usize, usize, Vec<f32>)> = Vec::new(); // (h, w, hwc)
     if video.is_dir() {
         let dir = if video.join("frames").is_dir() {
@@ -130,12 +101,7 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
         } else {
             video.to_path_buf()
         };
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .map_err(|e| Error::io(&dir, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
-            .collect();
-        files.sort();
+        let files = png_files(&dir)?;
         if files.is_empty() {
             return Err(Error::input(&dir, "a folder of PNG frames"));
         }
@@ -168,6 +134,21 @@ pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
             ));
         }
     }
+    Ok(frames)
+}
+
+/// Per-frame mean RGB over a mask, from a frames folder or a (T, H, W, 3) .npy. The mask is
+/// `mask`, else one mask per frame in `masks/` (a rendered face), else `mask.png`, else every
+/// pixel not black in the first frame.
+pub fn mean_rgb(video: &Path, mask: Option<&Path>) -> Result<Vec<[f64; 3]>> {
+    let frames = if crate::video::ffmpeg::is_video_file(video) {
+        // Decoded into a scratch folder; the masks are still looked up beside the file.
+        let tmp = tempdir_for(video)?;
+        crate::video::ffmpeg::decode(video, &tmp.0)?;
+        load_frames(&tmp.0)?
+    } else {
+        load_frames(video)?
+    };
     let (h, w) = (frames[0].0, frames[0].1);
     if let Some(k) = frames.iter().position(|f| f.0 != h || f.1 != w) {
         return Err(Error::input(

@@ -85,18 +85,21 @@ impl<'a> Plan<'a> {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
             let luminance = |c: &[f64]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
-            if let Some(face) = &self.face {
-                // The rendered, shaded face of frame 0 at the unmodulated blood.
-                let f = face.frame(0, src, 1.0, lookup);
-                for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
-                    y += luminance(&f.rgb[k * 3..k * 3 + 3]);
-                    n += 1;
+            match &self.face {
+                Some(face) => {
+                    // The rendered, shaded face of frame 0 at the unmodulated blood.
+                    let f = face.frame(0, src, 1.0, lookup);
+                    for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
+                        y += luminance(&f.rgb[k * 3..k * 3 + 3]);
+                        n += 1;
+                    }
                 }
-            }
-            for k in (0..src.fmel.len()).filter(|&k| src.mask[k] && self.face.is_none()) {
-                let c = lookup(src.fmel[k], src.fblood[k]);
-                y += luminance(&c);
-                n += 1;
+                None => {
+                    for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
+                        y += luminance(&lookup(src.fmel[k], src.fblood[k]));
+                        n += 1;
+                    }
+                }
             }
             let mean = y / n.max(1) as f64;
             self.exposure_gain = if mean > 0.0 {

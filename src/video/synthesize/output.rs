@@ -42,6 +42,14 @@ pub type Lookup<'a> = dyn Fn(f64, f64) -> [f64; 3] + Sync + 'a;
 /// skin masks (rendered faces only).
 type Kept = (Vec<(usize, Vec<f32>)>, Option<Vec<bool>>);
 
+/// Pixels in `m` and in `acc` (all of `m` when there is no `acc` yet).
+fn and_masks(acc: Option<Vec<bool>>, m: Vec<bool>) -> Vec<bool> {
+    match acc {
+        None => m,
+        Some(a) => a.iter().zip(&m).map(|(x, y)| *x && *y).collect(),
+    }
+}
+
 /// `frames_dir`'s sibling `masks/`, where a rendered face's per-frame skin masks go.
 pub fn masks_dir(frames_dir: &Path) -> PathBuf {
     frames_dir.with_file_name("masks")
@@ -89,10 +97,7 @@ pub fn write_frames(
                             let path = masks.join(format!("mask_{k:05}.png"));
                             std::fs::write(&path, mask_png(&m, n)?)
                                 .map_err(|e| Error::io(&path, e))?;
-                            every = Some(match every {
-                                None => m,
-                                Some(e) => e.iter().zip(&m).map(|(a, b)| *a && *b).collect(),
-                            });
+                            every = Some(and_masks(every, m));
                         }
                         if keep {
                             kept.push((k, f));
@@ -118,10 +123,7 @@ pub fn write_frames(
             values[k * n * n * 3..(k + 1) * n * n * 3].copy_from_slice(&f);
         }
         if let Some(m) = mask {
-            every = Some(match every {
-                None => m,
-                Some(e) => e.iter().zip(&m).map(|(a, b)| *a && *b).collect(),
-            });
+            every = Some(and_masks(every, m));
         }
     }
     Ok((values, every))

@@ -7,7 +7,7 @@ use serde_json::json;
 
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
-use crate::physics::light::{LightBasis, N_ILLUMINANTS};
+use crate::physics::light::LightBasis;
 use crate::scene::{FixedCamera, Scene};
 use crate::simulate::Truth;
 use crate::spectra::{CameraDatabase, Grid};
@@ -185,21 +185,7 @@ impl Source {
     }
 }
 
-/// The light spectrum and camera of a simulated truth record, on `grid`.
-pub fn light_and_camera(truth: &Truth, grid: &Grid) -> Result<(Vec<f64>, Rgb<Vec<f64>>)> {
-    let weights: [f64; N_ILLUMINANTS] =
-        truth.light_weights.clone().try_into().map_err(|_| {
-            Error::invalid("light_weights", format!("{N_ILLUMINANTS} light weights"))
-        })?;
-    let light = LightBasis::new(grid)?.mixture(&weights, truth.cct_k);
-    let db = CameraDatabase::load()?;
-    let cam = match (&truth.camera_name, truth.camera_b) {
-        (Some(n), _) => camera::named_sensitivities(&db, db.find(n)?, grid, true),
-        (None, Some(b)) => CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, grid),
-        (None, None) => return Err(Error::invalid("camera", "a camera_name or camera_b")),
-    };
-    Ok((light, cam))
-}
+pub use crate::simulate::light_and_camera;
 
 /// Bilinear sample of a square map at pixel coordinates (x, y), clamped at the edges.
 pub(crate) fn bilinear(map: &[f64], n: usize, x: f64, y: f64) -> f64 {
