@@ -50,6 +50,29 @@ pub enum Command {
     Pulse(PulseArgs),
     /// Measure accuracy against time for the decoder's knobs.
     Bench(BenchArgs),
+    /// A face photo unwrapped into the mesh's UV layout, its lighting removed (albedo, mask,
+    /// SH estimate and pose), from its MediaPipe landmarks (`scripts/landmarks.py`).
+    Unwrap(UnwrapArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct UnwrapArgs {
+    /// The photo (PNG or JPEG, sRGB).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Its 468 MediaPipe Face Mesh landmarks: CSV `index,x,y,z` in photo pixels.
+    #[arg(long)]
+    pub landmarks: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The UV map's side in texels.
+    #[arg(long, default_value_t = 256)]
+    pub size: usize,
+    /// Keep texels whose posed normal points at least this much toward the camera (z).
+    #[arg(long, default_value_t = 0.3)]
+    pub min_facing: f64,
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -369,6 +392,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Synthesize(a) => synthesize(a, backend),
         Command::Pulse(a) => pulse(a),
         Command::Bench(a) => bench(a, backend),
+        Command::Unwrap(a) => unwrap(a),
     }
 }
 
@@ -597,86 +621,38 @@ fn pulse(a: PulseArgs) -> Result<()> {
 }
 
 fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
-    use crate::bench::{all, decoder, video};
-    let quick = a.quick;
-    match a.only.as_deref().unwrap_or("all") {
-        "all" => {
-            let s = all::run(quick, &a.out, a.force)?;
-            print!("{}", all::markdown(&s));
-            eprintln!(
-                "wrote bench.csv, bench.json, bench.png, training.png to {}",
-                a.out.display()
-            );
-        }
-        "video" => {
-            let (by_size, by_table) = video::video_speed(quick)?;
-            print!(
-                "{}\n{}",
-                video::speed_markdown(&by_size),
-                video::speed_markdown(&by_table)
-            );
-            // Faces rendered on the mesh: the paper-length clip, whole and per stage.
-            print!(
-                "\n{}",
-                crate::bench::face::face_speed(if quick { 300 } else { 2100 })?
-            );
-        }
-        "curves" => {
-            let run = a
-                .checkpoint
-                .as_deref()
-                .ok_or_else(|| Error::invalid("--checkpoint", "a training run for `curves`"))?;
-            let md = crate::bench::curves::learning_curves(run, a.baseline.as_deref(), &a.out)?;
-            print!("{md}");
-            eprintln!("wrote {}", a.out.join("learning_curves.png").display());
-        }
-        "pulse" => {
-            let rows = video::pulse_round_trip(quick, a.checkpoint.as_deref())?;
-            print!("{}", video::pulse_markdown(&rows));
-        }
-        "face-pulse" => {
-            let (rows, took) = crate::bench::face::face_pulse(if quick { 20.0 } else { 60.0 })?;
-            print!("{}", crate::bench::face::face_pulse_markdown(&rows));
-            eprintln!("12 videos synthesized and read back in {took:.1} s");
-        }
-        "face-speed" => {
-            print!(
-                "{}",
-                crate::bench::face::face_speed(if quick { 300 } else { 2100 })?
-            );
-        }
-        "contact-sheet" => {
-            let path = crate::bench::face::contact_sheet(&a.out)?;
-            eprintln!("wrote {}", path.display());
-        }
-        "lut" => {
-            let rows = decoder::lut_vs_analytic(backend, quick)?;
-            print!("{}", decoder::lut_table_markdown(&rows));
-        }
-        "encoder-step" => {
-            let rows = decoder::encoder_steps(backend, quick)?;
-            print!("{}", decoder::steps_table_markdown(&rows));
-        }
-        "train" => {
-            let rows = decoder::train_steps(backend, quick)?;
-            print!("{}", decoder::steps_table_markdown(&rows));
-        }
-        "direct-fit" => {
-            println!(
-                "| step | SSE (one 64² image) | fmel r | fblood r | fblood MAE |\n|---|---|---|---|---|"
-            );
-            for (it, sse, rm, rb, mae) in decoder::direct_fit(if quick { 300 } else { 600 })? {
-                println!("| {it} | {sse:.2e} | {rm:.4} | {rb:.4} | {mae:.5} |");
-            }
-        }
-        other => {
-            return Err(Error::invalid(
-                "only",
-                format!(
-                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
-                ),
-            ));
-        }
+    crate::bench::run(
+        &crate::bench::Request {
+            only: a.only.as_deref().unwrap_or("all"),
+            quick: a.quick,
+            checkpoint: a.checkpoint.as_deref(),
+            baseline: a.baseline.as_deref(),
+            out: &a.out,
+            force: a.force,
+        },
+        backend,
+    )
+}
+
+fn unwrap(a: UnwrapArgs) -> Result<()> {
+    if !(a.min_facing.is_finite() && (0.0..1.0).contains(&a.min_facing)) {
+        return Err(Error::invalid(
+            "--min-facing",
+            format!("a number in [0, 1), got {}", a.min_facing),
+        ));
     }
-    Ok(())
+    let job = crate::photo::UnwrapJob {
+        photo: a.image,
+        landmarks: a.landmarks,
+        out: a.out.clone(),
+        options: crate::photo::unwrap::UnwrapOptions {
+            size: a.size,
+            min_facing: a.min_facing,
+        },
+        force: a.force,
+    };
+    let u = crate::photo::run(&job)?;
+    print_json(&serde_json::json!({
+        "out": a.out, "fit": to_json(&u.fit)?, "stats": to_json(&u.stats)?,
+    }))
 }

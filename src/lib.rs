@@ -7,6 +7,7 @@
 //! - `spectra`: the spectral tables, grids and resampling.
 //! - `physics`: the f64 scalar references (skin, light, camera, image formation).
 //! - `render`: faces on a mesh: rasteriser, SH shading, head pose (geometry only).
+//! - `photo`: a face photo unwrapped into the mesh's UV layout, its SH lighting removed.
 //! - `scene`, `decoder`: which stages run; the tensor decoder built from a scene.
 //! - `simulate`: synthetic albedos with exact ground truth (the physics, rendered finer).
 //! - `inspect`: the physics, one piece at a time, as JSON.
@@ -23,6 +24,7 @@ pub mod random;
 
 pub mod decoder;
 pub mod inspect;
+pub mod photo;
 pub mod physics;
 pub mod render;
 pub mod scene;

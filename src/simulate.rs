@@ -130,13 +130,10 @@ pub enum Layout {
 
 /// The mesh layout's parts, in UV (v downward; `data/mesh/README.md`'s landmark table):
 /// cheek centres (landmarks 205 / 425), the lips' centre between landmarks 0 and 17 and their
-/// half-width to the mouth corners (61 / 291), each eye's centre between its corners
-/// (33 / 133, 362 / 263) with half-sizes.
+/// half-width to the mouth corners (61 / 291); the eyes and mouth opening are
+/// `render::mesh::CANONICAL_EYES` and `CANONICAL_MOUTH_OPENING`.
 const MESH_CHEEKS: [(f64, f64); 2] = [(0.320, 0.571), (0.680, 0.571)];
 const MESH_LIPS: (f64, f64, f64, f64) = (0.5, 0.695, 0.118, 0.042);
-const MESH_MOUTH_OPENING: (f64, f64, f64, f64) = (0.5, 0.695, 0.095, 0.008);
-const MESH_EYES: [(f64, f64, f64, f64); 2] =
-    [(0.350, 0.382, 0.075, 0.028), (0.650, 0.382, 0.075, 0.028)];
 
 /// The UV texels the embedded mesh covers, `size`² (the mesh UV triangles rasterised).
 fn mesh_uv_cover(size: usize) -> Result<Vec<bool>> {
@@ -217,11 +214,7 @@ impl Simulator {
             ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) <= 1.0
         };
         match &self.mesh_cover {
-            Some(cover) => {
-                cover[k]
-                    && !MESH_EYES.iter().any(|&e| inside_ell(e))
-                    && !inside_ell(MESH_MOUTH_OPENING)
-            }
+            Some(cover) => cover[k] && !crate::render::mesh::in_canonical_opening(x, y),
             None => {
                 let eye = |ex: f64| ((x - ex) / 0.07).powi(2) + ((y - eye_y) / 0.035).powi(2) < 1.0;
                 inside_ell(face) && !eye(0.34) && !eye(0.66)

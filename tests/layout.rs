@@ -12,6 +12,7 @@ const STAGES: &[&[&str]] = &[
     &["spectra"],
     &["physics"],
     &["render"],
+    &["photo"],
     &["scene"],
     &["decoder"],
     &["simulate"],

@@ -12,6 +12,7 @@ use crate::scene::Scene;
 use crate::simulate::{Layout, SimulateOptions, Simulator};
 use crate::video::pulse::{HrEstimator, Method};
 use crate::video::synthesize::colour::{RgbTable, Spectral, map_ranges};
+use crate::video::synthesize::effects::Plan;
 use crate::video::synthesize::face::FacePlan;
 use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
 use crate::video::synthesize::sources::Source;
@@ -190,6 +191,15 @@ pub fn face_speed(frames: usize) -> Result<String> {
         }
     }
     let frame_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    // The same frames through the scene's exposure, noise, sRGB and 8-bit quantisation.
+    let mut whole_plan = Plan::new(&source, &scale, 30.0, &scene.video, 1);
+    whole_plan.face = Some(plan);
+    whole_plan.expose(&look);
+    let t0 = Instant::now();
+    for k in 0..n {
+        sink += whole_plan.frame(k, &look).0.len();
+    }
+    let encode_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64 - frame_ms;
     let t0 = Instant::now();
     for k in 0..n {
         let f = &frames_rgb[k % frames_rgb.len()];
@@ -205,7 +215,7 @@ pub fn face_speed(frames: usize) -> Result<String> {
     std::hint::black_box(sink);
     let _ = std::fs::remove_dir_all(&root);
     Ok(format!(
-        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {png_ms:.3} |\n",
+        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | exposure + noise + sRGB + 8 bit (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {encode_ms:.3} | {png_ms:.3} |\n",
         report.frames,
         report.size,
         report.frames as f64 / whole,

@@ -9,3 +9,97 @@ pub mod curves;
 pub mod decoder;
 pub mod face;
 pub mod video;
+
+use std::path::Path;
+
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+
+/// `biofacenet bench`'s request.
+pub struct Request<'a> {
+    /// Which benchmark (`all` for the default set).
+    pub only: &'a str,
+    pub quick: bool,
+    pub checkpoint: Option<&'a Path>,
+    pub baseline: Option<&'a Path>,
+    pub out: &'a Path,
+    pub force: bool,
+}
+
+/// Run the benchmark `a.only` and print its table(s).
+pub fn run(a: &Request, backend: Backend) -> Result<()> {
+    let quick = a.quick;
+    match a.only {
+        "all" => {
+            let s = all::run(quick, a.out, a.force)?;
+            print!("{}", all::markdown(&s));
+            eprintln!(
+                "wrote bench.csv, bench.json, bench.png, training.png to {}",
+                a.out.display()
+            );
+        }
+        "video" => {
+            let (by_size, by_table) = video::video_speed(quick)?;
+            print!(
+                "{}\n{}",
+                video::speed_markdown(&by_size),
+                video::speed_markdown(&by_table)
+            );
+            // Faces rendered on the mesh: the paper-length clip, whole and per stage.
+            print!("\n{}", face::face_speed(if quick { 300 } else { 2100 })?);
+        }
+        "curves" => {
+            let run = a
+                .checkpoint
+                .ok_or_else(|| Error::invalid("--checkpoint", "a training run for `curves`"))?;
+            let md = curves::learning_curves(run, a.baseline, a.out)?;
+            print!("{md}");
+            eprintln!("wrote {}", a.out.join("learning_curves.png").display());
+        }
+        "pulse" => {
+            let rows = video::pulse_round_trip(quick, a.checkpoint)?;
+            print!("{}", video::pulse_markdown(&rows));
+        }
+        "face-pulse" => {
+            let (rows, took) = face::face_pulse(if quick { 20.0 } else { 60.0 })?;
+            print!("{}", face::face_pulse_markdown(&rows));
+            eprintln!("12 videos synthesized and read back in {took:.1} s");
+        }
+        "face-speed" => {
+            print!("{}", face::face_speed(if quick { 300 } else { 2100 })?);
+        }
+        "contact-sheet" => {
+            let path = face::contact_sheet(a.out)?;
+            eprintln!("wrote {}", path.display());
+        }
+        "lut" => {
+            let rows = decoder::lut_vs_analytic(backend, quick)?;
+            print!("{}", decoder::lut_table_markdown(&rows));
+        }
+        "encoder-step" => {
+            let rows = decoder::encoder_steps(backend, quick)?;
+            print!("{}", decoder::steps_table_markdown(&rows));
+        }
+        "train" => {
+            let rows = decoder::train_steps(backend, quick)?;
+            print!("{}", decoder::steps_table_markdown(&rows));
+        }
+        "direct-fit" => {
+            println!(
+                "| step | SSE (one 64² image) | fmel r | fblood r | fblood MAE |\n|---|---|---|---|---|"
+            );
+            for (it, sse, rm, rb, mae) in decoder::direct_fit(if quick { 300 } else { 600 })? {
+                println!("| {it} | {sse:.2e} | {rm:.4} | {rb:.4} | {mae:.5} |");
+            }
+        }
+        other => {
+            return Err(Error::invalid(
+                "only",
+                format!(
+                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}

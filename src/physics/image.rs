@@ -60,6 +60,50 @@ pub fn linear_to_srgb(v: f64) -> f64 {
     }
 }
 
+/// Linear → the 8-bit sRGB code, `round(255 · linear_to_srgb(v))`, without a `powf`: the 255
+/// linear values where the code steps up, each found by bisection on the exact transfer
+/// function, and a 4096-bucket index into them, so the code is the formula's to the last bit.
+pub fn linear_to_srgb8(v: f64) -> u8 {
+    const BUCKETS: usize = 4096;
+    struct Steps {
+        at: Vec<f64>,
+        first: Vec<u8>,
+    }
+    static STEPS: std::sync::OnceLock<Steps> = std::sync::OnceLock::new();
+    let s = STEPS.get_or_init(|| {
+        let code = |v: f64| (linear_to_srgb(v) * 255.0).round();
+        let at: Vec<f64> = (1..=255)
+            .map(|c| {
+                // The least v in [0, 1] (bit patterns of non-negative f64s are ordered) with
+                // code(v) ≥ c.
+                let (mut lo, mut hi) = (0u64, 1f64.to_bits());
+                while hi - lo > 1 {
+                    let mid = lo + (hi - lo) / 2;
+                    if code(f64::from_bits(mid)) >= c as f64 {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                f64::from_bits(hi)
+            })
+            .collect();
+        let first = (0..BUCKETS)
+            .map(|b| at.partition_point(|&t| t <= b as f64 / BUCKETS as f64) as u8)
+            .collect();
+        Steps { at, first }
+    });
+    if v.is_nan() || v <= 0.0 {
+        return 0;
+    }
+    let bucket = ((v * BUCKETS as f64) as usize).min(BUCKETS - 1);
+    let mut c = s.first[bucket] as usize;
+    while c < 255 && s.at[c] <= v {
+        c += 1;
+    }
+    c as u8
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,6 +122,32 @@ mod tests {
         // sRGB of the D65 white (0.3253, 0.3425, 0.3723) is near-neutral.
         let w = mat3_vec(&XYZ_TO_SRGB, [0.3253, 0.3425, 0.3723]);
         assert!((w[0] - w[1]).abs() < 0.01 && (w[1] - w[2]).abs() < 0.01);
+    }
+
+    #[test]
+    fn the_8_bit_code_table_is_the_formula() {
+        let code = |v: f64| (linear_to_srgb(v) * 255.0).round() as u8;
+        let mut v = -0.5f64;
+        while v < 1.5 {
+            assert_eq!(linear_to_srgb8(v), code(v), "at {v}");
+            v += 1.0 / 65536.0 * 0.731;
+        }
+        // On both sides of every step, to the last bit.
+        for c in 1..=255u32 {
+            let target = c as f64 / 255.0 - 0.5 / 255.0;
+            let mut t = srgb_to_linear(target);
+            for _ in 0..4 {
+                for u in [
+                    f64::from_bits(t.to_bits() - 1),
+                    t,
+                    f64::from_bits(t.to_bits() + 1),
+                ] {
+                    assert_eq!(linear_to_srgb8(u), code(u), "at {u:e}");
+                }
+                t = f64::from_bits(t.to_bits() + 1);
+            }
+        }
+        assert_eq!(linear_to_srgb8(f64::NAN), 0);
     }
 
     #[test]

@@ -78,6 +78,22 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
+/// The embedded canonical mesh's openings in UV (v downward; `data/mesh/README.md`'s landmark
+/// table), as ellipses (centre u, v; half-width, half-height): each eye between its corners
+/// (33 / 133, 362 / 263) and the mouth's opening between the lips (0 / 17, corners 61 / 291).
+/// The mesh has triangles over them; they are not skin.
+pub const CANONICAL_EYES: [(f64, f64, f64, f64); 2] =
+    [(0.350, 0.382, 0.075, 0.028), (0.650, 0.382, 0.075, 0.028)];
+pub const CANONICAL_MOUTH_OPENING: (f64, f64, f64, f64) = (0.5, 0.695, 0.095, 0.008);
+
+/// Whether (u, v) lies in one of the canonical mesh's eyes or its mouth opening.
+pub fn in_canonical_opening(u: f64, v: f64) -> bool {
+    let inside = |(cx, cy, rx, ry): (f64, f64, f64, f64)| {
+        ((u - cx) / rx).powi(2) + ((v - cy) / ry).powi(2) <= 1.0
+    };
+    CANONICAL_EYES.iter().any(|&e| inside(e)) || inside(CANONICAL_MOUTH_OPENING)
+}
+
 /// Unit length, or +z where the vector is zero (a vertex of degenerate triangles only).
 pub fn normalize(v: [f64; 3]) -> [f64; 3] {
     let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
@@ -101,6 +117,55 @@ pub fn vertex_normals(positions: &[[f64; 3]], tris: &[[usize; 3]]) -> Vec<[f64; 
         }
     }
     acc.into_iter().map(normalize).collect()
+}
+
+/// Renumber the positions in the file's `v` order (tobj numbers them in the order faces use
+/// them), so that vertex i is the file's i-th `v` line, as landmark tables count them (MediaPipe
+/// landmark i is the canonical mesh's vertex i). Left in tobj's order where some `v` line is
+/// unused or two lines hold the same position.
+fn in_file_order(mesh: &mut Mesh, text: &str) {
+    let key = |p: [f32; 3]| p.map(f32::to_bits);
+    let file: Vec<[u32; 3]> = text
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            (w.next() == Some("v")).then(|| {
+                let mut c = [0f32; 3];
+                for v in c.iter_mut() {
+                    *v = w.next().and_then(|x| x.parse().ok()).unwrap_or(f32::NAN);
+                }
+                key(c)
+            })
+        })
+        .collect();
+    if file.len() != mesh.positions.len() {
+        return;
+    }
+    let mut at = std::collections::HashMap::with_capacity(file.len());
+    for (i, k) in file.iter().enumerate() {
+        if at.insert(*k, i).is_some() {
+            return;
+        }
+    }
+    let mut new_index = Vec::with_capacity(file.len());
+    let mut seen = vec![false; file.len()];
+    for p in &mesh.positions {
+        match at.get(&key(p.map(|v| v as f32))) {
+            Some(&o) if !seen[o] => {
+                seen[o] = true;
+                new_index.push(o);
+            }
+            _ => return,
+        }
+    }
+    let mut positions = vec![[0.0; 3]; file.len()];
+    for (j, &o) in new_index.iter().enumerate() {
+        positions[o] = mesh.positions[j];
+    }
+    mesh.positions = positions;
+    for t in mesh.tris.iter_mut() {
+        *t = t.map(|j| new_index[j]);
+    }
 }
 
 impl Mesh {
@@ -216,6 +281,7 @@ impl Mesh {
         if bad_index {
             return Err(Error::input(origin, "face indices within the vertex lists"));
         }
+        in_file_order(&mut mesh, text);
         mesh.normals = vertex_normals(&mesh.positions, &mesh.tris);
         Ok(mesh)
     }
@@ -274,6 +340,12 @@ mod tests {
             (top[1] - 0.107).abs() < 2e-3 && (chin[1] - 0.954).abs() < 2e-3,
             "{top:?} {chin:?}"
         );
+        // Vertex i is the file's i-th `v` line (MediaPipe's landmark numbering): vertex 0 is
+        // (0, −3.406404, 5.979507), 4 the nose tip, 33 / 263 the outer eye corners.
+        let near = |i: usize, p: [f64; 3]| (0..3).all(|c| (m.positions[i][c] - p[c]).abs() < 1e-5);
+        assert!(near(0, [0.0, -3.406404, 5.979507]), "{:?}", m.positions[0]);
+        assert_eq!(by(2, true), 4);
+        assert!(m.positions[33][0] < -4.4 && m.positions[263][0] > 4.4);
     }
 
     #[test]

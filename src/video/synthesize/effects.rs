@@ -5,7 +5,8 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::physics::image::linear_to_srgb;
+use crate::physics::image::{linear_to_srgb, linear_to_srgb8};
+use crate::random::fast_normal;
 use crate::scene::VideoEffects;
 use crate::simulate::normal;
 use crate::video::synthesize::face::FacePlan;
@@ -171,21 +172,29 @@ impl<'a> Plan<'a> {
             r.set_stream(k as u64 + 1);
             r
         });
+        let read_var = self
+            .effects
+            .noise
+            .as_ref()
+            .map_or(0.0, |n| (n.read_e / n.full_well_e).powi(2));
         linear
             .into_iter()
             .map(|mut v| {
                 v *= gain;
                 if let (Some(noise), Some(r)) = (&self.effects.noise, rng.as_mut()) {
-                    let fw = noise.full_well_e;
-                    let shot = (v.max(0.0) / fw).sqrt();
-                    v += shot * normal(r) + noise.read_e / fw * normal(r);
+                    // Shot (variance v/full well) and read noise are independent Gaussians:
+                    // one draw of their summed variance.
+                    let var = v.max(0.0) / noise.full_well_e + read_var;
+                    v += var.sqrt() * fast_normal(r);
                 }
-                let mut e = linear_to_srgb(v.clamp(0.0, 1.0));
-                if let Some(bits) = self.effects.quantize_bits {
-                    let levels = ((1u32 << bits) - 1) as f64;
-                    e = (e * levels).round() / levels;
+                match self.effects.quantize_bits {
+                    Some(8) => linear_to_srgb8(v) as f32 / 255.0,
+                    Some(bits) => {
+                        let levels = ((1u32 << bits) - 1) as f64;
+                        ((linear_to_srgb(v) * levels).round() / levels) as f32
+                    }
+                    None => linear_to_srgb(v) as f32,
                 }
-                e as f32
             })
             .collect()
     }

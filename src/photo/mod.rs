@@ -1,0 +1,107 @@
+//! From a face photo to a UV albedo (`biofacenet unwrap`): the photo's MediaPipe landmarks
+//! (`landmarks`), the mesh posed as its face (`fit`), the photo sampled into the mesh's UV
+//! layout with a visibility mask and its SH lighting divided out (`unwrap`).
+//!
+//! Imports the plumbing, `physics` (the sRGB curve) and `render` (mesh, rasteriser, SH, pose).
+
+pub mod fit;
+pub mod landmarks;
+pub mod synthetic;
+pub mod unwrap;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::io::{StagedDir, write_atomic, write_json};
+use crate::photo::landmarks::Landmarks;
+use crate::photo::unwrap::{Photo, UnwrapOptions, Unwrapped, unwrap};
+use crate::render::mesh::Mesh;
+
+/// `biofacenet unwrap`'s inputs.
+#[derive(Debug, Clone)]
+pub struct UnwrapJob {
+    pub photo: PathBuf,
+    pub landmarks: PathBuf,
+    pub out: PathBuf,
+    pub options: UnwrapOptions,
+    pub force: bool,
+}
+
+/// Unwrap the job's photo into `out` (albedo.png, mask.png, shading.png, unwrap.json), all or
+/// nothing.
+pub fn run(job: &UnwrapJob) -> Result<Unwrapped> {
+    let staged = StagedDir::new(&job.out, job.force)?;
+    let photo = Photo::load(&job.photo)?;
+    let landmarks = Landmarks::load(&job.landmarks, photo.width as u32, photo.height as u32)?;
+    let mesh = Mesh::canonical()?;
+    // What is wrong with the landmarks names their file.
+    let u = unwrap(&photo, &landmarks, &mesh, &job.options).map_err(|e| match e {
+        Error::Invalid { field, expected } if field == "landmarks" => {
+            Error::input(&job.landmarks, expected)
+        }
+        e => e,
+    })?;
+    write(staged.path(), &u, job)?;
+    staged.finish()?;
+    Ok(u)
+}
+
+/// The albedo as a 16-bit sRGB RGBA PNG (alpha: the mask, which `decompose` reads).
+pub fn albedo_png(u: &Unwrapped) -> Result<Vec<u8>> {
+    let n = u.size;
+    let mut data = Vec::with_capacity(n * n * 4);
+    for k in 0..n * n {
+        for c in 0..3 {
+            let e = crate::physics::image::linear_to_srgb(u.albedo[k * 3 + c]);
+            data.push((e * 65535.0).round() as u16);
+        }
+        data.push(if u.mask[k] { 65535 } else { 0 });
+    }
+    let img = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(n as u32, n as u32, data)
+        .ok_or_else(|| Error::Internal("albedo buffer".into()))?;
+    crate::io::png_bytes(img.into())
+}
+
+fn grey_png(values: impl Iterator<Item = u8>, n: usize) -> Result<Vec<u8>> {
+    let img = image::GrayImage::from_raw(n as u32, n as u32, values.collect())
+        .ok_or_else(|| Error::Internal("grey buffer".into()))?;
+    crate::io::png_bytes(img.into())
+}
+
+fn write(dir: &Path, u: &Unwrapped, job: &UnwrapJob) -> Result<()> {
+    let n = u.size;
+    write_atomic(&dir.join("albedo.png"), &albedo_png(u)?)?;
+    write_atomic(
+        &dir.join("mask.png"),
+        &grey_png(u.mask.iter().map(|&m| if m { 255 } else { 0 }), n)?,
+    )?;
+    // Shading 0..2 as 0..255.
+    write_atomic(
+        &dir.join("shading.png"),
+        &grey_png(
+            u.shading
+                .iter()
+                .map(|&s| (s * 127.5).round().clamp(0.0, 255.0) as u8),
+            n,
+        )?,
+    )?;
+    write_json(
+        &dir.join("unwrap.json"),
+        &serde_json::json!({
+            "photo": job.photo,
+            "landmarks": job.landmarks,
+            "options": job.options,
+            "mesh": "embedded MediaPipe canonical face mesh (data/mesh/)",
+            "fit": u.fit,
+            "sh": u.sh,
+            "sh_note": "white light (the same 9 coefficients per channel) in DECA's basis and constants, scaled so the mean shading over the mask is 1; the albedo is the photo divided by it",
+            "stats": u.stats,
+            "outputs": {
+                "albedo.png": "16-bit sRGB RGBA, the UV albedo (linear RGB = photo / shading), alpha = mask",
+                "mask.png": "255 where a texel is visible skin (facing the camera, not hidden, not eyes or mouth)",
+                "shading.png": "the shading divided out, 0..2 as 0..255",
+            },
+            "versions": crate::io::versions(),
+        }),
+    )
+}

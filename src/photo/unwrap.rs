@@ -1,0 +1,357 @@
+//! A photo unwrapped into the mesh's UV layout, its lighting removed. Per texel of the UV map:
+//! its mesh triangle and barycentrics (the UV triangles rasterised), its place in the photo
+//! (the same barycentrics over the triangle's landmarks), its normal (the mesh normal turned by
+//! the fitted pose). A texel is kept where it faces the camera, is not hidden by nearer parts of
+//! the face (a z-buffer of the landmark mesh at the photo's resolution) and is skin (the
+//! canonical mesh's eyes and mouth opening excluded). Its colour is the photo's, bilinear, in
+//! linear RGB.
+//!
+//! The lighting: 9 SH coefficients fitted by least squares to the kept texels' red channel (the
+//! one melanin and blood change least) against their normals' SH basis (DECA's photometric
+//! term, `render::sh`'s constants), band 2 damped by a ridge, with Huber weights so that moles,
+//! lips and brows weigh less; the shading is divided out. Light
+//! colour and mean skin colour cannot be told apart without an albedo prior, so the light is
+//! taken as white (one SH for all three channels, as every preset here is), and its scale is set
+//! so that the mean shading over the kept texels is 1: the albedo keeps the photo's brightness,
+//! up to that one gain.
+
+use nalgebra::{SMatrix, SVector};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::photo::fit::{Fit, fit};
+use crate::photo::landmarks::Landmarks;
+use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
+use crate::render::pose::{Mat3, rotate};
+use crate::render::raster::{Fragments, NONE, Projected, rasterize};
+use crate::render::sh::{Coefficients, basis, deca_constants};
+
+/// A photo in linear RGB, row-major, [height·width·3].
+pub struct Photo {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<f64>,
+}
+
+impl Photo {
+    /// Decode `path` (PNG or JPEG, sRGB) into linear RGB.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let img = image::ImageReader::open(path)
+            .map_err(|e| Error::io(path, e))?
+            .with_guessed_format()
+            .map_err(|e| Error::io(path, e))?
+            .decode()
+            .map_err(|e| Error::input(path, format!("a PNG or JPEG photo ({e})")))?;
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        if w < 32 || h < 32 || w * h > 64_000_000 {
+            return Err(Error::input(
+                path,
+                format!("a photo of 32×32 to 64 megapixels, got {w}×{h}"),
+            ));
+        }
+        let rgb = img
+            .to_rgb32f()
+            .into_raw()
+            .into_iter()
+            .map(|v| crate::physics::image::srgb_to_linear(v.clamp(0.0, 1.0) as f64))
+            .collect();
+        Ok(Self {
+            width: w,
+            height: h,
+            rgb,
+        })
+    }
+
+    /// Bilinear colour at photo coordinates (x, y) (pixel i spans [i, i + 1)).
+    pub fn bilinear(&self, x: f64, y: f64) -> [f64; 3] {
+        let (w, h) = (self.width, self.height);
+        let x = (x - 0.5).clamp(0.0, (w - 1) as f64);
+        let y = (y - 0.5).clamp(0.0, (h - 1) as f64);
+        let (x0, y0) = ((x as usize).min(w - 2), (y as usize).min(h - 2));
+        let (tx, ty) = (x - x0 as f64, y - y0 as f64);
+        let at = |xx: usize, yy: usize, c: usize| self.rgb[(yy * w + xx) * 3 + c];
+        std::array::from_fn(|c| {
+            (1.0 - ty) * ((1.0 - tx) * at(x0, y0, c) + tx * at(x0 + 1, y0, c))
+                + ty * ((1.0 - tx) * at(x0, y0 + 1, c) + tx * at(x0 + 1, y0 + 1, c))
+        })
+    }
+}
+
+/// What `unwrap` is asked for.
+#[derive(Debug, Clone, Serialize)]
+pub struct UnwrapOptions {
+    /// The UV map's side in texels.
+    pub size: usize,
+    /// Keep texels whose posed normal has at least this z (toward the camera).
+    pub min_facing: f64,
+}
+
+impl Default for UnwrapOptions {
+    fn default() -> Self {
+        Self {
+            size: 256,
+            min_facing: 0.3,
+        }
+    }
+}
+
+/// How the unwrap went.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stats {
+    /// Texels the mesh's UV triangles cover, and those kept (visible skin).
+    pub covered_texels: usize,
+    pub kept_texels: usize,
+    /// RMS of the SH fit's residual over the mean (kept texels, red channel).
+    pub sh_relative_rms: f64,
+    /// Kept texels whose albedo reached 1 in some channel (clipped there).
+    pub clipped_texels: usize,
+}
+
+/// An unwrapped photo.
+pub struct Unwrapped {
+    pub size: usize,
+    /// Linear RGB albedo [size²·3], 0 outside the mask.
+    pub albedo: Vec<f64>,
+    pub mask: Vec<bool>,
+    /// The shading divided out [size²], 0 outside the mask.
+    pub shading: Vec<f64>,
+    /// The SH light (white: the same for each channel), mean shading 1 over the mask.
+    pub sh: Coefficients,
+    pub fit: Fit,
+    pub stats: Stats,
+}
+
+/// A kept texel: its index, colour and posed normal.
+struct Texel {
+    k: usize,
+    rgb: [f64; 3],
+    normal: [f64; 3],
+}
+
+/// Unwrap `photo` through `mesh` (the canonical mesh: vertex i is landmark i).
+pub fn unwrap(
+    photo: &Photo,
+    landmarks: &Landmarks,
+    mesh: &Mesh,
+    opts: &UnwrapOptions,
+) -> Result<Unwrapped> {
+    if !(16..=2048).contains(&opts.size) {
+        return Err(Error::invalid(
+            "--size",
+            format!("16..=2048 texels, got {}", opts.size),
+        ));
+    }
+    let (w, h) = (photo.width as f64, photo.height as f64);
+    let fit = fit(&mesh.positions, &landmarks.points, w, h)?;
+    let (covered, texels) = visible_texels(photo, landmarks, mesh, &fit, opts);
+    if texels.len() < 50 {
+        return Err(Error::invalid(
+            "landmarks",
+            format!(
+                "a face that covers the photo's skin: only {} texels are visible skin",
+                texels.len()
+            ),
+        ));
+    }
+    let (sh_grey, rel_rms) = fit_white_sh(&texels);
+    let k9 = deca_constants();
+    let n = opts.size;
+    let (mut albedo, mut mask, mut shading) =
+        (vec![0.0; n * n * 3], vec![false; n * n], vec![0.0; n * n]);
+    let mut clipped = 0;
+    for t in &texels {
+        let s: f64 = basis(t.normal, &k9)
+            .iter()
+            .zip(&sh_grey)
+            .map(|(b, l)| b * l)
+            .sum();
+        if s < 0.2 {
+            continue;
+        }
+        let a = t.rgb.map(|c| c / s);
+        if a.iter().any(|&v| v >= 1.0) {
+            clipped += 1;
+        }
+        albedo[t.k * 3..t.k * 3 + 3].copy_from_slice(&a.map(|v| v.min(1.0)));
+        mask[t.k] = true;
+        shading[t.k] = s;
+    }
+    let kept = mask.iter().filter(|m| **m).count();
+    Ok(Unwrapped {
+        size: n,
+        albedo,
+        mask,
+        shading,
+        sh: std::array::from_fn(|j| [sh_grey[j]; 3]),
+        fit,
+        stats: Stats {
+            covered_texels: covered,
+            kept_texels: kept,
+            sh_relative_rms: rel_rms,
+            clipped_texels: clipped,
+        },
+    })
+}
+
+/// The texels the mesh covers (count) and those that are visible skin.
+fn visible_texels(
+    photo: &Photo,
+    landmarks: &Landmarks,
+    mesh: &Mesh,
+    fit: &Fit,
+    opts: &UnwrapOptions,
+) -> (usize, Vec<Texel>) {
+    let n = opts.size;
+    let texel_frags = uv_fragments(mesh, n);
+    let zbuffer = photo_zbuffer(photo, landmarks, mesh);
+    // Hidden: more than half a centimetre behind what the photo shows there.
+    let tolerance = 0.5 * fit.px_per_cm;
+    let lm = &landmarks.points;
+    let mut covered = 0;
+    let mut texels = Vec::new();
+    for k in 0..n * n {
+        let t = texel_frags.tri[k];
+        if t == NONE {
+            continue;
+        }
+        covered += 1;
+        let (u, v) = ((k % n) as f64 + 0.5, (k / n) as f64 + 0.5);
+        if in_canonical_opening(u / n as f64, v / n as f64) {
+            continue;
+        }
+        let (b, tri) = (texel_frags.bary[k], mesh.tris[t as usize]);
+        let mut p = [0.0; 3];
+        for i in 0..3 {
+            for c in 0..3 {
+                p[c] += b[i] * lm[tri[i]][c];
+            }
+        }
+        let normal = texel_normal(mesh, &texel_frags, k, &fit.rotation);
+        if normal[2] < opts.min_facing || !shown(&zbuffer, p, t, tolerance) {
+            continue;
+        }
+        texels.push(Texel {
+            k,
+            rgb: photo.bilinear(p[0], p[1]),
+            normal,
+        });
+    }
+    (covered, texels)
+}
+
+/// Per texel of an `n`² UV map: its mesh triangle (`NONE` off the mesh) and barycentrics (the
+/// mesh's UV triangles rasterised; texel (x, y) is UV ((x + ½)/n, (y + ½)/n)).
+pub fn uv_fragments(mesh: &Mesh, n: usize) -> Fragments {
+    let uv: Vec<Projected> = mesh
+        .uvs
+        .iter()
+        .map(|t| Projected {
+            x: t[0] * n as f64,
+            y: t[1] * n as f64,
+            depth: 1.0,
+        })
+        .collect();
+    rasterize(&uv, &mesh.uv_tris, n, false)
+}
+
+/// The mesh normal at texel `k` of `frags` (`uv_fragments`; on the mesh), turned by `rotation`.
+pub fn texel_normal(mesh: &Mesh, frags: &Fragments, k: usize, rotation: &Mat3) -> [f64; 3] {
+    let (b, tri) = (frags.bary[k], mesh.tris[frags.tri[k] as usize]);
+    let mut nrm = [0.0; 3];
+    for (bi, &v) in b.iter().zip(&tri) {
+        for (n, m) in nrm.iter_mut().zip(mesh.normals[v]) {
+            *n += bi * m;
+        }
+    }
+    normalize(rotate(rotation, normalize(nrm)))
+}
+
+/// The landmark mesh rasterised at the photo's resolution (depth: the landmarks' z).
+fn photo_zbuffer(photo: &Photo, landmarks: &Landmarks, mesh: &Mesh) -> Fragments {
+    let side = photo.width.max(photo.height);
+    let verts: Vec<Projected> = landmarks
+        .points
+        .iter()
+        .map(|p| Projected {
+            x: p[0],
+            y: p[1],
+            depth: p[2],
+        })
+        .collect();
+    rasterize(&verts, &mesh.tris, side, false)
+}
+
+/// Whether the photo shows point `p` (x, y, depth) of triangle `t`: the photo's nearest surface
+/// there is that triangle, or lies within `tolerance` of p's depth.
+fn shown(z: &Fragments, p: [f64; 3], t: u32, tolerance: f64) -> bool {
+    let (x, y) = (p[0].floor(), p[1].floor());
+    if x < 0.0 || y < 0.0 || x >= z.side as f64 || y >= z.side as f64 {
+        return false;
+    }
+    let q = y as usize * z.side + x as usize;
+    z.tri[q] == t || (z.tri[q] != NONE && p[2] <= z.depth[q] + tolerance)
+}
+
+/// The channel the light is fitted to: red, the one least changed by melanin and blood (the
+/// albedo's structure that would otherwise pass for shading).
+fn fit_channel(c: [f64; 3]) -> f64 {
+    c[0]
+}
+
+/// Ridge weight on the band-2 coefficients, relative to the data's weight: the kept normals
+/// span a cap facing the camera, where band 2 is ill-conditioned and trades off against the
+/// albedo's own structure (cheeks, lips). Measured on the round trip (`tests/unwrap.rs`):
+/// shading error 5.8 % with none, 4.5 % at 0.1.
+const BAND2_RIDGE: f64 = 0.1;
+
+/// One white SH light for the texels' red channel (Huber-weighted least squares, 6 rounds),
+/// scaled to mean shading 1; and the fit's relative RMS residual.
+fn fit_white_sh(texels: &[Texel]) -> ([f64; 9], f64) {
+    let k9 = deca_constants();
+    let rows: Vec<([f64; 9], f64)> = texels
+        .iter()
+        .map(|t| (basis(t.normal, &k9), fit_channel(t.rgb)))
+        .collect();
+    let mut weights = vec![1.0; rows.len()];
+    let mut l = SVector::<f64, 9>::zeros();
+    for _ in 0..6 {
+        let mut ata = SMatrix::<f64, 9, 9>::identity() * 1e-9;
+        let wsum: f64 = weights.iter().sum();
+        for j in 4..9 {
+            ata[(j, j)] += BAND2_RIDGE * wsum * k9[j] * k9[j];
+        }
+        let mut aty = SVector::<f64, 9>::zeros();
+        for ((b, y), w) in rows.iter().zip(&weights) {
+            let bv = SVector::<f64, 9>::from_column_slice(b);
+            ata += bv * bv.transpose() * *w;
+            aty += bv * (*w * y);
+        }
+        if let Some(sol) = ata.cholesky().map(|c| c.solve(&aty)) {
+            l = sol;
+        }
+        let res: Vec<f64> = rows
+            .iter()
+            .map(|(b, y)| y - SVector::<f64, 9>::from_column_slice(b).dot(&l))
+            .collect();
+        let mut abs: Vec<f64> = res.iter().map(|r| r.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        let sigma = (1.4826 * abs[abs.len() / 2]).max(1e-12);
+        for (w, r) in weights.iter_mut().zip(&res) {
+            *w = (1.345 * sigma / r.abs().max(1e-300)).min(1.0);
+        }
+    }
+    let shade = |b: &[f64; 9]| SVector::<f64, 9>::from_column_slice(b).dot(&l);
+    let mean_y = rows.iter().map(|r| r.1).sum::<f64>() / rows.len() as f64;
+    let rms = (rows
+        .iter()
+        .map(|(b, y)| (y - shade(b)).powi(2))
+        .sum::<f64>()
+        / rows.len() as f64)
+        .sqrt();
+    let mean_s = rows.iter().map(|(b, _)| shade(b)).sum::<f64>() / rows.len() as f64;
+    let scale = if mean_s > 1e-12 { 1.0 / mean_s } else { 0.0 };
+    (
+        std::array::from_fn(|j| l[j] * scale),
+        rms / mean_y.max(1e-12),
+    )
+}
