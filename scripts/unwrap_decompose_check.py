@@ -8,6 +8,8 @@ numpy and Pillow; never run in CI):
         --input data/bench/unwrap_astronaut/albedo.png --out /tmp/astro_dec
     python3 scripts/unwrap_decompose_check.py data/bench/unwrap_astronaut/albedo.png /tmp/astro_dec
 
+and the same with `decompose ... --exposure 3` (or 4) into another folder.
+
 Prints the reconstruction's PSNR (linear RGB, 64², masked), the mean colours, and the mean
 blood fraction on the forehead, cheeks and lips (UV boxes around the mesh's landmarks).
 """

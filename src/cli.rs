@@ -149,6 +149,10 @@ pub struct DecomposeArgs {
     pub force: bool,
     #[command(flatten)]
     pub decode: DecodeArgs,
+    /// Rounds of the per-image exposure search (0: none; each round costs two more
+    /// decompositions): for real textures, brighter or darker than the decoder's scale.
+    #[arg(long)]
+    pub exposure: Option<usize>,
 }
 
 /// How `evaluate` and `decompose` decode a run's predictions.
@@ -496,6 +500,7 @@ fn decompose(a: DecomposeArgs, backend: Backend) -> Result<()> {
             maps: a.decode.refine,
             scene_steps: a.decode.refine_scene,
             scene: a.decode.scene.as_deref().map(Scene::load).transpose()?,
+            exposure_rounds: a.exposure,
         },
         backend,
         is_tty(),

@@ -44,6 +44,9 @@ pub struct Decomposed {
     pub sensitivities: [Vec<f64>; 3],
     pub grid: crate::spectra::Grid,
     pub params: serde_json::Value,
+    /// The exposure gain: the input is this times what the decoder renders (1 without the
+    /// exposure search). `recon_hwc` is in the input's scale.
+    pub exposure_gain: f64,
 }
 
 /// A trained run, loaded once, decomposing images one at a time.
@@ -55,6 +58,8 @@ pub struct Decomposer {
     device: burn::tensor::Device,
     /// Refinement steps (the run's `model.refine_steps` / `refine_scene_steps` unless changed).
     pub refine: crate::learn::refine::Steps,
+    /// Rounds of the exposure search (0: none; see `with_exposure`).
+    pub exposure_rounds: usize,
 }
 
 /// Command-line overrides of a run's settings.
@@ -66,6 +71,8 @@ pub struct Overrides {
     pub scene_steps: Option<usize>,
     /// Decode under this scene (e.g. a calibrated capture's fixed light and camera).
     pub scene: Option<crate::scene::Scene>,
+    /// Rounds of the exposure search.
+    pub exposure_rounds: Option<usize>,
 }
 
 impl Decomposer {
@@ -88,6 +95,7 @@ impl Decomposer {
             model,
             decoder,
             device,
+            exposure_rounds: 0,
         })
     }
 
@@ -106,6 +114,53 @@ impl Decomposer {
 
     /// Decompose `file` (its mask from `mask_dir/<name>` or its alpha channel).
     pub fn image(&self, file: &Path, mask_dir: Option<&Path>) -> Result<Decomposed> {
+        let (rgb, mask) =
+            load_albedo_and_mask(file, mask_dir, self.cfg.data.size, self.cfg.data.transfer)?;
+        if self.exposure_rounds == 0 {
+            self.linear(file, rgb, mask)
+        } else {
+            self.with_exposure(file, &rgb, &mask)
+        }
+    }
+
+    /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced
+    /// (relative squared error over the mask), searched on log2 g: 0 and ±1, then ±½, ±¼, …
+    /// around the best so far, one halving per round (`exposure_rounds`; 3 rounds: 7
+    /// decompositions, g within a factor 2^⅛ of the best on that grid, over ×0.30 to ×3.4).
+    pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
+        let at = |log2_g: f64| -> Result<(f64, Decomposed)> {
+            let g = log2_g.exp2();
+            let scaled: Vec<f32> = rgb.iter().map(|v| v / g as f32).collect();
+            let d = self.linear(file, scaled.clone(), mask.to_vec())?;
+            Ok((relative_error(&scaled, &d.recon_hwc, mask), d))
+        };
+        let (mut best_lg, (mut best_e, mut best)) = (0.0, at(0.0)?);
+        let mut step = 1.0;
+        for _ in 0..self.exposure_rounds {
+            let centre = best_lg;
+            for lg in [centre - step, centre + step] {
+                let (e, d) = at(lg)?;
+                if e < best_e {
+                    (best_lg, best_e, best) = (lg, e, d);
+                }
+            }
+            step /= 2.0;
+        }
+        let g = best_lg.exp2();
+        best.exposure_gain = g;
+        best.recon_hwc.iter_mut().for_each(|v| *v *= g);
+        best.params["exposure"] = json!({
+            "gain": g,
+            "search_rounds": self.exposure_rounds,
+            "relative_error": best_e,
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain",
+        });
+        Ok(best)
+    }
+
+    /// Decompose linear RGB `rgb` (planar, [3·H·W] at the run's size) with `mask` [H·W];
+    /// `file` names it.
+    pub fn linear(&self, file: &Path, rgb: Vec<f32>, mask: Vec<f32>) -> Result<Decomposed> {
         let cfg = &self.cfg;
         let decoder = &self.decoder;
         let id = file
@@ -114,7 +169,6 @@ impl Decomposer {
             .unwrap_or_default();
         let size = cfg.data.size;
         let n = size * size;
-        let (rgb, mask) = load_albedo_and_mask(file, mask_dir, size, cfg.data.transfer)?;
         let item = crate::learn::data::Item {
             id: id.clone(),
             rgb,
@@ -193,8 +247,23 @@ impl Decomposer {
             ],
             grid: decoder.grid.clone(),
             params,
+            exposure_gain: 1.0,
         })
     }
+}
+
+/// Σ over the mask of |x − r|², over Σ |x|²: x planar [3·n], r interleaved [n·3].
+fn relative_error(x: &[f32], r: &[f64], mask: &[f32]) -> f64 {
+    let n = mask.len();
+    let (mut num, mut den) = (0.0, 0.0);
+    for k in (0..n).filter(|&k| mask[k] > 0.5) {
+        for c in 0..3 {
+            let v = x[c * n + k] as f64;
+            num += (v - r[k * 3 + c]).powi(2);
+            den += v * v;
+        }
+    }
+    if den > 0.0 { num / den } else { f64::INFINITY }
 }
 
 /// Decompose one file or every image of a folder into `out`.
@@ -216,6 +285,9 @@ pub fn decompose(
     }
     if let Some(scene) = overrides.scene {
         dec.use_scene(scene)?;
+    }
+    if let Some(rounds) = overrides.exposure_rounds {
+        dec.exposure_rounds = rounds;
     }
     let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
         (dataset_images(input)?, Some(input.join("mask")))
@@ -278,5 +350,25 @@ fn camera_logits_fixed(cfg: &TrainConfig) -> serde_json::Value {
         (Some(n), _) => json!({ "name": n }),
         (None, Some(b)) => json!({ "b": b }),
         _ => serde_json::Value::Null,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_error_is_scale_free_and_ignores_masked_pixels() {
+        // Two pixels, planar x; interleaved r; the second pixel masked out.
+        let x = [0.5f32, 9.0, 0.2, 9.0, 0.1, 9.0];
+        let r = [0.4, 0.2, 0.1, 0.0, 0.0, 0.0];
+        let mask = [1.0f32, 0.0];
+        let e = relative_error(&x, &r, &mask);
+        let want = 0.1f64.powi(2) / (0.25 + 0.04 + 0.01);
+        assert!((e - want).abs() < 1e-6, "{e} against {want}");
+        let x2: Vec<f32> = x.iter().map(|v| v * 3.0).collect();
+        let r2: Vec<f64> = r.iter().map(|v| v * 3.0).collect();
+        assert!((relative_error(&x2, &r2, &mask) - e).abs() < 1e-6);
+        assert_eq!(relative_error(&x, &r, &[0.0, 0.0]), f64::INFINITY);
     }
 }
