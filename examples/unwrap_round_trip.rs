@@ -1,0 +1,145 @@
+//! Does the decomposition survive `unwrap`? One simulated mesh-layout albedo per Fitzpatrick
+//! type (256², seed 2027) rendered as a 512 px 8-bit photo (`photo::synthetic`, `side` light,
+//! yaw ±10°, pitch −5°, roll 3°), unwrapped, and decomposed by a trained run; the same albedo
+//! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
+//! visible pixels (the run's size; a pixel is visible when every texel under it was kept).
+//!
+//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS]
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use biofacenet::backend::Backend;
+use biofacenet::learn::decompose::Decomposer;
+use biofacenet::learn::evaluate::Agreement;
+use biofacenet::photo::synthetic::{UvAlbedo, render_photo};
+use biofacenet::photo::unwrap::{UnwrapOptions, Unwrapped, unwrap};
+use biofacenet::render::mesh::Mesh;
+use biofacenet::render::pose::Pose;
+use biofacenet::render::sh::ShSpec;
+use biofacenet::scene::Scene;
+use biofacenet::simulate::{Layout, Simulator};
+
+const N: usize = 256;
+
+/// The true albedo as a 16-bit sRGB RGBA PNG, alpha = its mask.
+fn truth_png(rgb: &[f64], mask: &[bool]) -> Result<Vec<u8>> {
+    let mut data = Vec::with_capacity(N * N * 4);
+    for k in 0..N * N {
+        for c in 0..3 {
+            let e = biofacenet::physics::image::linear_to_srgb(rgb[k * 3 + c]);
+            data.push((e * 65535.0).round() as u16);
+        }
+        data.push(if mask[k] { 65535 } else { 0 });
+    }
+    let img = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(N as u32, N as u32, data)
+        .ok_or_else(|| anyhow::anyhow!("buffer"))?;
+    Ok(biofacenet::io::png_bytes(img.into())?)
+}
+
+/// Box-average of an N² map to s² (N a multiple of s).
+fn down(map: &[f32], s: usize) -> Vec<f32> {
+    let f = N / s;
+    (0..s * s)
+        .map(|k| {
+            let (x, y) = (k % s, k / s);
+            let mut acc = 0.0;
+            for dy in 0..f {
+                for dx in 0..f {
+                    acc += map[(y * f + dy) * N + x * f + dx];
+                }
+            }
+            acc / (f * f) as f32
+        })
+        .collect()
+}
+
+/// Within-image agreement of `pred` with `truth` over `inside`.
+fn within(a: &mut Agreement, pred: &[f32], truth: &[f32], inside: &[usize]) {
+    let n = inside.len().max(1) as f64;
+    let mp = inside.iter().map(|&k| pred[k] as f64).sum::<f64>() / n;
+    let mt = inside.iter().map(|&k| truth[k] as f64).sum::<f64>() / n;
+    for &k in inside {
+        a.add(pred[k] as f64 - mp, truth[k] as f64 - mt);
+    }
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.is_empty() {
+        bail!("usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS]");
+    }
+    let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
+    dec.exposure_rounds = args.get(1).map(|v| v.parse()).transpose()?.unwrap_or(0);
+    let s = dec.cfg.data.size;
+    let sim = Simulator::new(N, &Scene::default())?.with_layout(Layout::Mesh)?;
+    let mesh = Mesh::canonical()?;
+    let sh = ShSpec::Preset("side".into()).coefficients()?;
+    let dir = tempfile::tempdir()?;
+    let mut scores = [
+        [Agreement::default(), Agreement::default()],
+        [Agreement::default(), Agreement::default()],
+    ];
+    println!(
+        "| type | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure gain (unwrapped) |\n|---|---|---|---|---|---|---|"
+    );
+    for i in 0..6 {
+        let truth = sim.sample(2027, i)?;
+        let pose = Pose {
+            yaw_deg: if i % 2 == 0 { 10.0 } else { -10.0 },
+            pitch_deg: -5.0,
+            roll_deg: 3.0,
+            t_cm: [0.0; 3],
+        };
+        let albedo = UvAlbedo {
+            n: N,
+            rgb: &truth.linear_rgb,
+            mask: &truth.mask,
+        };
+        let (photo, landmarks) = render_photo(&albedo, &mesh, &pose, &sh, 512, 24.0);
+        let u: Unwrapped = unwrap(&photo, &landmarks, &mesh, &UnwrapOptions::default())?;
+        let (tp, up) = (
+            dir.path().join(format!("true_{i}.png")),
+            dir.path().join(format!("unwrapped_{i}.png")),
+        );
+        std::fs::write(&tp, truth_png(&truth.linear_rgb, &truth.mask)?)?;
+        std::fs::write(&up, biofacenet::photo::albedo_png(&u)?)?;
+        let (dt, du) = (dec.image(&tp, None)?, dec.image(&up, None)?);
+        let kept: Vec<f32> = (0..N * N)
+            .map(|k| (u.mask[k] && truth.mask[k]) as u8 as f32)
+            .collect();
+        let visible = down(&kept, s);
+        let inside: Vec<usize> = (0..s * s)
+            .filter(|&k| visible[k] > 0.999 && dt.mask[k] > 0.5 && du.mask[k] > 0.5)
+            .collect();
+        let (fm, fb) = (down(&truth.fmel, s), down(&truth.fblood, s));
+        let mut row = Vec::new();
+        for (m, (pt, pu, t)) in [(&dt.fmel, &du.fmel, &fm), (&dt.fblood, &du.fblood, &fb)]
+            .into_iter()
+            .enumerate()
+        {
+            let (mut a, mut b) = (Agreement::default(), Agreement::default());
+            within(&mut a, pt, t, &inside);
+            within(&mut b, pu, t, &inside);
+            within(&mut scores[m][0], pt, t, &inside);
+            within(&mut scores[m][1], pu, t, &inside);
+            row.push(format!("{:.3} | {:.3}", a.pearson(), b.pearson()));
+        }
+        println!(
+            "| {} | {} | {} | {} | {:.2} |",
+            truth.truth.skin_type,
+            inside.len(),
+            row[0],
+            row[1],
+            du.exposure_gain
+        );
+    }
+    println!(
+        "| all (pooled) | | {:.3} | {:.3} | {:.3} | {:.3} | |",
+        scores[0][0].pearson(),
+        scores[0][1].pearson(),
+        scores[1][0].pearson(),
+        scores[1][1].pearson()
+    );
+    Ok(())
+}
