@@ -12,6 +12,7 @@ use anyhow::{Result, bail};
 use biofacenet::backend::Backend;
 use biofacenet::learn::decompose::Decomposer;
 use biofacenet::learn::evaluate::Agreement;
+use biofacenet::photo::albedo_png;
 use biofacenet::photo::synthetic::{UvAlbedo, render_photo};
 use biofacenet::photo::unwrap::{UnwrapOptions, Unwrapped, unwrap};
 use biofacenet::render::mesh::Mesh;
@@ -21,21 +22,6 @@ use biofacenet::scene::Scene;
 use biofacenet::simulate::{Layout, Simulator};
 
 const N: usize = 256;
-
-/// The true albedo as a 16-bit sRGB RGBA PNG, alpha = its mask.
-fn truth_png(rgb: &[f64], mask: &[bool]) -> Result<Vec<u8>> {
-    let mut data = Vec::with_capacity(N * N * 4);
-    for k in 0..N * N {
-        for c in 0..3 {
-            let e = biofacenet::physics::image::linear_to_srgb(rgb[k * 3 + c]);
-            data.push((e * 65535.0).round() as u16);
-        }
-        data.push(if mask[k] { 65535 } else { 0 });
-    }
-    let img = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(N as u32, N as u32, data)
-        .ok_or_else(|| anyhow::anyhow!("buffer"))?;
-    Ok(biofacenet::io::png_bytes(img.into())?)
-}
 
 /// Box-average of an N² map to s² (N a multiple of s).
 fn down(map: &[f32], s: usize) -> Vec<f32> {
@@ -102,8 +88,8 @@ fn main() -> Result<()> {
             dir.path().join(format!("true_{i}.png")),
             dir.path().join(format!("unwrapped_{i}.png")),
         );
-        std::fs::write(&tp, truth_png(&truth.linear_rgb, &truth.mask)?)?;
-        std::fs::write(&up, biofacenet::photo::albedo_png(&u)?)?;
+        std::fs::write(&tp, albedo_png(N, &truth.linear_rgb, &truth.mask)?)?;
+        std::fs::write(&up, albedo_png(N, &u.albedo, &u.mask)?)?;
         let (dt, du) = (dec.image(&tp, None)?, dec.image(&up, None)?);
         let kept: Vec<f32> = (0..N * N)
             .map(|k| (u.mask[k] && truth.mask[k]) as u8 as f32)

@@ -137,19 +137,9 @@ const MESH_LIPS: (f64, f64, f64, f64) = (0.5, 0.695, 0.118, 0.042);
 
 /// The UV texels the embedded mesh covers, `size`² (the mesh UV triangles rasterised).
 fn mesh_uv_cover(size: usize) -> Result<Vec<bool>> {
-    use crate::render::raster::{NONE, Projected, rasterize};
+    use crate::render::raster::{NONE, rasterize_uv};
     let mesh = crate::render::mesh::Mesh::canonical()?;
-    let n = size as f64;
-    let verts: Vec<Projected> = mesh
-        .uvs
-        .iter()
-        .map(|t| Projected {
-            x: t[0] * n,
-            y: t[1] * n,
-            depth: 1.0,
-        })
-        .collect();
-    let f = rasterize(&verts, &mesh.uv_tris, size, false);
+    let f = rasterize_uv(&mesh.uvs, &mesh.uv_tris, size);
     Ok(f.tri.iter().map(|&t| t != NONE).collect())
 }
 

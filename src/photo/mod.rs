@@ -46,16 +46,16 @@ pub fn run(job: &UnwrapJob) -> Result<Unwrapped> {
     Ok(u)
 }
 
-/// The albedo as a 16-bit sRGB RGBA PNG (alpha: the mask, which `decompose` reads).
-pub fn albedo_png(u: &Unwrapped) -> Result<Vec<u8>> {
-    let n = u.size;
+/// A UV albedo (linear RGB [n²·3]) as a 16-bit sRGB RGBA PNG, alpha = `mask` (which
+/// `decompose` reads).
+pub fn albedo_png(n: usize, rgb: &[f64], mask: &[bool]) -> Result<Vec<u8>> {
     let mut data = Vec::with_capacity(n * n * 4);
     for k in 0..n * n {
         for c in 0..3 {
-            let e = crate::physics::image::linear_to_srgb(u.albedo[k * 3 + c]);
+            let e = crate::physics::image::linear_to_srgb(rgb[k * 3 + c]);
             data.push((e * 65535.0).round() as u16);
         }
-        data.push(if u.mask[k] { 65535 } else { 0 });
+        data.push(if mask[k] { 65535 } else { 0 });
     }
     let img = image::ImageBuffer::<image::Rgba<u16>, _>::from_raw(n as u32, n as u32, data)
         .ok_or_else(|| Error::Internal("albedo buffer".into()))?;
@@ -70,7 +70,7 @@ fn grey_png(values: impl Iterator<Item = u8>, n: usize) -> Result<Vec<u8>> {
 
 fn write(dir: &Path, u: &Unwrapped, job: &UnwrapJob) -> Result<()> {
     let n = u.size;
-    write_atomic(&dir.join("albedo.png"), &albedo_png(u)?)?;
+    write_atomic(&dir.join("albedo.png"), &albedo_png(n, &u.albedo, &u.mask)?)?;
     write_atomic(
         &dir.join("mask.png"),
         &grey_png(u.mask.iter().map(|&m| if m { 255 } else { 0 }), n)?,

@@ -23,7 +23,7 @@ use crate::photo::fit::{Fit, fit};
 use crate::photo::landmarks::Landmarks;
 use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
 use crate::render::pose::{Mat3, rotate};
-use crate::render::raster::{Fragments, NONE, Projected, rasterize};
+use crate::render::raster::{Fragments, NONE, Projected, rasterize, rasterize_uv};
 use crate::render::sh::{Coefficients, basis, deca_constants};
 
 /// A photo in linear RGB, row-major, [height·width·3].
@@ -242,16 +242,7 @@ fn visible_texels(
 /// Per texel of an `n`² UV map: its mesh triangle (`NONE` off the mesh) and barycentrics (the
 /// mesh's UV triangles rasterised; texel (x, y) is UV ((x + ½)/n, (y + ½)/n)).
 pub fn uv_fragments(mesh: &Mesh, n: usize) -> Fragments {
-    let uv: Vec<Projected> = mesh
-        .uvs
-        .iter()
-        .map(|t| Projected {
-            x: t[0] * n as f64,
-            y: t[1] * n as f64,
-            depth: 1.0,
-        })
-        .collect();
-    rasterize(&uv, &mesh.uv_tris, n, false)
+    rasterize_uv(&mesh.uvs, &mesh.uv_tris, n)
 }
 
 /// The mesh normal at texel `k` of `frags` (`uv_fragments`; on the mesh), turned by `rotation`.

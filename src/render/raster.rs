@@ -120,6 +120,20 @@ pub fn rasterize(
     f
 }
 
+/// A UV map's texels, `n`² (texel (x, y) is UV ((x + ½)/n, (y + ½)/n)): which of `uv_tris`
+/// covers each, with its barycentrics (the UV triangles rasterised, affine).
+pub fn rasterize_uv(uvs: &[[f64; 2]], uv_tris: &[[usize; 3]], n: usize) -> Fragments {
+    let verts: Vec<Projected> = uvs
+        .iter()
+        .map(|t| Projected {
+            x: t[0] * n as f64,
+            y: t[1] * n as f64,
+            depth: 1.0,
+        })
+        .collect();
+    rasterize(&verts, uv_tris, n, false)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
