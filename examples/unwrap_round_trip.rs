@@ -4,7 +4,10 @@
 //! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
 //! visible pixels (the run's size; a pixel is visible when every texel under it was kept).
 //!
-//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS]
+//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET]
+//!
+//! SH_PRESET (default `side`): the photo's light, e.g. `ambient` for shading that is the same
+//! everywhere (what is lost to the lighting estimate, against what is lost to the unwrap itself).
 
 use std::path::Path;
 
@@ -53,14 +56,15 @@ fn within(a: &mut Agreement, pred: &[f32], truth: &[f32], inside: &[usize]) {
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.is_empty() {
-        bail!("usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS]");
+        bail!("usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET]");
     }
     let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
     dec.exposure_rounds = args.get(1).map(|v| v.parse()).transpose()?.unwrap_or(0);
     let s = dec.cfg.data.size;
     let sim = Simulator::new(N, &Scene::default())?.with_layout(Layout::Mesh)?;
     let mesh = Mesh::canonical()?;
-    let sh = ShSpec::Preset("side".into()).coefficients()?;
+    let preset = args.get(2).cloned().unwrap_or_else(|| "side".into());
+    let sh = ShSpec::Preset(preset).coefficients()?;
     let dir = tempfile::tempdir()?;
     let mut scores = [
         [Agreement::default(), Agreement::default()],

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The README's exposure table ("From a face photo"): the first 30 albedos of the held-out set
 # (seed 2026), as simulated and with a random gain each (log-uniform ×0.5 to ×2, clipped at 1),
-# through `decompose --checkpoint runs/default` without and with the exposure search (3 rounds),
+# through `decompose --checkpoint runs/default` without and with the exposure search ($ROUNDS,
+# default "0 4": none, and the 4 rounds `synthesize --photo` uses),
 # scored by examples/score_decomposition.rs; examples/scale_albedos.rs makes the sets (16-bit PNGs).
-#   scripts/exposure_check.sh
+#   scripts/exposure_check.sh            # or ROUNDS="4" scripts/exposure_check.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/biofacenet
@@ -14,7 +15,7 @@ scale=target/release/examples/scale_albedos
 "$scale" runs/heldout_seed2026 runs/ho30_native 1 30
 "$scale" runs/heldout_seed2026 runs/ho30_random random 30
 for set in native random; do
-  for rounds in 0 3; do
+  for rounds in ${ROUNDS:-0 4}; do
     start=$SECONDS
     "$bin" decompose --checkpoint runs/default --input runs/ho30_$set \
       --out runs/dec_${set}_ex$rounds --force --exposure $rounds

@@ -198,8 +198,18 @@ pub struct SynthesizeArgs {
     /// An albedo image, decomposed with --checkpoint.
     #[arg(long, requires = "checkpoint")]
     pub albedo: Option<PathBuf>,
-    #[arg(long, requires = "albedo")]
+    /// A training run folder (with --albedo or --photo).
+    #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// A face photo, unwrapped with --landmarks, decomposed with --checkpoint, and rendered from its pose and light.
+    #[arg(long, requires_all = ["landmarks", "checkpoint"], conflicts_with_all = ["truth", "albedo"])]
+    pub photo: Option<PathBuf>,
+    /// The photo's 468 MediaPipe landmarks (`index,x,y,z`, from scripts/landmarks.py).
+    #[arg(long, requires = "photo")]
+    pub landmarks: Option<PathBuf>,
+    /// Exposure search rounds for the photo's decomposition (see `decompose --exposure`).
+    #[arg(long, requires = "photo", default_value_t = crate::video::synthesize::photo::DEFAULT_EXPOSURE_ROUNDS)]
+    pub exposure: usize,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     #[arg(long, default_value_t = 70.0)]
@@ -233,7 +243,7 @@ pub struct SynthesizeArgs {
     #[arg(long, default_value_t = 128)]
     pub table_size: usize,
     /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
-    #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo"])]
+    #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo", "photo"])]
     pub manifest: Option<PathBuf>,
     /// With --manifest: run jobs whose index % N == I.
     #[arg(long, requires = "manifest")]
@@ -554,6 +564,9 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         truth: a.truth,
         albedo: a.albedo,
         checkpoint: a.checkpoint,
+        exposure: a.photo.is_some().then_some(a.exposure),
+        photo: a.photo,
+        landmarks: a.landmarks,
         scene: a.scene,
         seed: Some(a.seed),
         fps: a.fps,

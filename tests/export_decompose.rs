@@ -205,3 +205,102 @@ fn paper_size_model_loss_goes_down() {
     assert!(losses.iter().all(|l| l.is_finite()));
     assert!(losses[5] < 0.7 * losses[0], "{losses:?}");
 }
+
+fn sample(name: &str) -> String {
+    format!("{}/data/samples/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `synthesize --photo`: the sample photo through unwrap, decompose (with the exposure search)
+/// and the face render, in one command; frame 0 is the photo's pose under the photo's light.
+#[test]
+fn synthesize_from_the_sample_photo() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny_run(tmp.path());
+    let synth = |landmarks: &str, out: &Path| {
+        bin()
+            .args([
+                "synthesize",
+                "--photo",
+                &sample("astronaut.png"),
+                "--landmarks",
+                landmarks,
+            ])
+            .arg("--checkpoint")
+            .arg(&run)
+            .args([
+                "--ppg",
+                "synthetic:hr=72",
+                "--seconds",
+                "1",
+                "--fps",
+                "10",
+                "--out",
+            ])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let out = tmp.path().join("video");
+    let r = synth(&sample("astronaut_landmarks.csv"), &out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let frames = std::fs::read_dir(out.join("frames")).unwrap().count();
+    assert_eq!(frames, 10);
+    for f in [
+        "albedo.png",
+        "mask.png",
+        "unwrap.json",
+        "astronaut_fblood.npy",
+        "astronaut_params.json",
+    ] {
+        assert!(out.join("photo").join(f).is_file(), "photo/{f}");
+    }
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
+    let src = &meta["source"];
+    let gain = src["exposure_gain"].as_f64().unwrap();
+    assert!(gain.is_finite() && gain > 0.0, "{gain}");
+    assert!(
+        src["reconstruction"]["psnr_db_linear"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    // The render is lit by the photo's SH light at the decoder's scale.
+    let (lit, est) = (&meta["scene"]["render"]["sh"], &src["sh_unwrapped"]);
+    for j in 0..9 {
+        let (a, b) = (lit[j][0].as_f64().unwrap(), est[j][0].as_f64().unwrap());
+        assert!(
+            (a - b * gain).abs() <= 1e-9 * a.abs().max(1.0),
+            "sh[{j}]: {a} vs {b} × {gain}"
+        );
+    }
+    // Frame 0's head pose is the photo's.
+    let poses = std::fs::read_to_string(out.join("poses.csv")).unwrap();
+    let row: Vec<f64> = poses
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for (col, key) in [(2, "yaw_deg"), (3, "pitch_deg"), (4, "roll_deg")] {
+        let want = src["fit"]["pose"][key].as_f64().unwrap();
+        assert!(
+            (row[col] - want).abs() < 1e-5,
+            "{key}: {} vs {want}",
+            row[col]
+        );
+    }
+    // A bad landmark file exits 2 naming its line, and leaves nothing behind.
+    let text = std::fs::read_to_string(sample("astronaut_landmarks.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[9] = "8,12.0,NaN,0.0".into();
+    let bad = tmp.path().join("bad.csv");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let out2 = tmp.path().join("video2");
+    let r = synth(bad.to_str().unwrap(), &out2);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("line 10"), "{err}");
+    assert!(!out2.exists());
+}

@@ -91,7 +91,8 @@ pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Load one albedo image as linear RGB [3·size·size] and its alpha mask (if it has alpha).
+/// Load one albedo image as linear RGB [3·size·size] and its alpha mask (if it has alpha):
+/// resized in linear light, weighted by alpha (the mask's edge keeps its own colour).
 pub fn load_albedo(
     path: &Path,
     size: usize,
@@ -117,8 +118,23 @@ pub fn load_albedo(
         ));
     }
     let has_alpha = img.color().has_alpha();
-    let rgba = img.to_rgba32f();
-    let rgba = if (w, h) != (size as u32, size as u32) {
+    // Linear light, premultiplied by alpha, so that a resize neither averages in sRGB nor
+    // darkens the mask's edge with the colour outside it.
+    let mut rgba = img.to_rgba32f();
+    for p in rgba.pixels_mut() {
+        let a = p.0[3].clamp(0.0, 1.0);
+        for c in 0..3 {
+            p.0[c] = transfer.linearise(p.0[c].clamp(0.0, 1.0)) * a;
+        }
+    }
+    let (rgb, alpha) = premultiplied_at(rgba, size);
+    Ok((rgb, has_alpha.then_some(alpha)))
+}
+
+/// A linear, alpha-premultiplied RGBA image resized to `size`² (triangle filter): planar linear
+/// RGB [3·size²] (alpha divided out) and its mask (alpha > ½).
+pub fn premultiplied_at(rgba: image::Rgba32FImage, size: usize) -> (Vec<f32>, Vec<f32>) {
+    let rgba = if rgba.dimensions() != (size as u32, size as u32) {
         image::imageops::resize(&rgba, size as u32, size as u32, FilterType::Triangle)
     } else {
         rgba
@@ -127,12 +143,17 @@ pub fn load_albedo(
     let mut rgb = vec![0f32; 3 * n];
     let mut alpha = vec![0f32; n];
     for (k, p) in rgba.pixels().enumerate() {
+        let a = p.0[3];
         for c in 0..3 {
-            rgb[c * n + k] = transfer.linearise(p.0[c].clamp(0.0, 1.0));
+            rgb[c * n + k] = if a > 1e-6 {
+                (p.0[c] / a).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
         }
-        alpha[k] = if p.0[3] > 0.5 { 1.0 } else { 0.0 };
+        alpha[k] = if a > 0.5 { 1.0 } else { 0.0 };
     }
-    Ok((rgb, has_alpha.then_some(alpha)))
+    (rgb, alpha)
 }
 
 /// Load a mask image (any format; > 50 % grey is inside), resized with nearest neighbour.

@@ -124,9 +124,10 @@ impl Decomposer {
     }
 
     /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced
-    /// (relative squared error over the mask), searched on log2 g: 0 and ±1, then ±½, ±¼, …
-    /// around the best so far, one halving per round (`exposure_rounds`; 3 rounds: 7
-    /// decompositions, g within a factor 2^⅛ of the best on that grid, over ×0.30 to ×3.4).
+    /// (relative squared error over the mask), searched on log2 g: 0, then whole stops outward
+    /// while the outermost is the best (to ±`MAX_EXPOSURE_STOPS`), then ±½, ±¼, … around the
+    /// best, one halving per further round (`exposure_rounds`; 3 rounds on an input near the
+    /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
         let at = |log2_g: f64| -> Result<(f64, Decomposed)> {
             let g = log2_g.exp2();
@@ -134,24 +135,42 @@ impl Decomposer {
             let d = self.linear(file, scaled.clone(), mask.to_vec())?;
             Ok((relative_error(&scaled, &d.recon_hwc, mask), d))
         };
-        let (mut best_lg, (mut best_e, mut best)) = (0.0, at(0.0)?);
-        let mut step = 1.0;
-        for _ in 0..self.exposure_rounds {
-            let centre = best_lg;
+        let mut tried = Vec::new();
+        let mut consider = |lg: f64, best: Option<(f64, f64, Decomposed)>| -> Result<_> {
+            let (e, d) = at(lg)?;
+            tried.push(json!({ "log2_gain": lg, "relative_error": e, "camera_b": d.params["camera"]["b"] }));
+            Ok(match best {
+                Some(b) if b.1 <= e => b,
+                _ => (lg, e, d),
+            })
+        };
+        let mut best = consider(0.0, None)?;
+        // Bracket: whole stops outward while the best is the outermost tried (to ×16 either
+        // way), then halve around the best.
+        for dir in [1.0f64, -1.0] {
+            let mut lg = dir;
+            while lg.abs() <= MAX_EXPOSURE_STOPS && best.0 == lg - dir {
+                best = consider(lg, Some(best))?;
+                lg += dir;
+            }
+        }
+        let mut step = 0.5;
+        for _ in 1..self.exposure_rounds {
+            let centre = best.0;
             for lg in [centre - step, centre + step] {
-                let (e, d) = at(lg)?;
-                if e < best_e {
-                    (best_lg, best_e, best) = (lg, e, d);
-                }
+                best = consider(lg, Some(best))?;
             }
             step /= 2.0;
         }
+        let (best_lg, best_e, mut best) = best;
         let g = best_lg.exp2();
         best.exposure_gain = g;
         best.recon_hwc.iter_mut().for_each(|v| *v *= g);
+        best.params["reconstruction"] = reconstruction(rgb, &best.recon_hwc, mask);
         best.params["exposure"] = json!({
             "gain": g,
             "search_rounds": self.exposure_rounds,
+            "tried": tried,
             "relative_error": best_e,
             "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain",
         });
@@ -169,6 +188,7 @@ impl Decomposer {
             .unwrap_or_default();
         let size = cfg.data.size;
         let n = size * size;
+        let given = rgb.clone();
         let item = crate::learn::data::Item {
             id: id.clone(),
             rgb,
@@ -211,6 +231,7 @@ impl Decomposer {
         let bands = decoder.grid.len();
         let params = json!({
             "source": file.display().to_string(),
+            "reconstruction": reconstruction(&given, &recon_hwc, &mask),
             "light": {
                 "weights": dec.light_weights.map(to_vec).map(|w| ILLUMINANT_NAMES.iter().zip(w).map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()),
                 "cct_k": dec.cct.map(to_vec).map(|c| c[0]),
@@ -251,6 +272,27 @@ impl Decomposer {
         })
     }
 }
+
+/// The reconstruction's fit over the mask: PSNR (linear RGB, peak 1) and relative error.
+fn reconstruction(x: &[f32], r: &[f64], mask: &[f32]) -> serde_json::Value {
+    let n = mask.len();
+    let (mut se, mut count) = (0.0, 0usize);
+    for k in (0..n).filter(|&k| mask[k] > 0.5) {
+        for c in 0..3 {
+            se += (x[c * n + k] as f64 - r[k * 3 + c]).powi(2);
+            count += 1;
+        }
+    }
+    let mse = se / count.max(1) as f64;
+    json!({
+        "psnr_db_linear": (count > 0 && mse > 0.0).then(|| -10.0 * mse.log10()),
+        "relative_error": relative_error(x, r, mask),
+        "pixels": count / 3,
+    })
+}
+
+/// How far the exposure search reaches: ×2^±4.
+pub const MAX_EXPOSURE_STOPS: f64 = 4.0;
 
 /// Σ over the mask of |x − r|², over Σ |x|²: x planar [3·n], r interleaved [n·3].
 fn relative_error(x: &[f32], r: &[f64], mask: &[f32]) -> f64 {
@@ -320,7 +362,7 @@ pub fn decompose(
 }
 
 /// One image's maps (npy and preview PNG), reconstruction and parameters into `root`.
-fn write_decomposed(root: &Path, d: &Decomposed) -> Result<()> {
+pub fn write_decomposed(root: &Path, d: &Decomposed) -> Result<()> {
     let (id, size) = (&d.id, d.size);
     write_atomic(
         &root.join(format!("{id}_fmel.npy")),

@@ -6,6 +6,7 @@
 
 pub mod fit;
 pub mod landmarks;
+pub mod regions;
 pub mod synthetic;
 pub mod unwrap;
 
@@ -31,19 +32,24 @@ pub struct UnwrapJob {
 /// nothing.
 pub fn run(job: &UnwrapJob) -> Result<Unwrapped> {
     let staged = StagedDir::new(&job.out, job.force)?;
-    let photo = Photo::load(&job.photo)?;
-    let landmarks = Landmarks::load(&job.landmarks, photo.width as u32, photo.height as u32)?;
-    let mesh = Mesh::canonical()?;
-    // What is wrong with the landmarks names their file.
-    let u = unwrap(&photo, &landmarks, &mesh, &job.options).map_err(|e| match e {
-        Error::Invalid { field, expected } if field == "landmarks" => {
-            Error::input(&job.landmarks, expected)
-        }
-        e => e,
-    })?;
-    write(staged.path(), &u, job)?;
+    let u = unwrap_files(&job.photo, &job.landmarks, &job.options)?;
+    write(staged.path(), &u, &job.photo, &job.landmarks, &job.options)?;
     staged.finish()?;
     Ok(u)
+}
+
+/// Unwrap the photo at `photo` with the landmarks at `landmarks`.
+pub fn unwrap_files(photo: &Path, landmarks: &Path, options: &UnwrapOptions) -> Result<Unwrapped> {
+    let image = Photo::load(photo)?;
+    let points = Landmarks::load(landmarks, image.width as u32, image.height as u32)?;
+    let mesh = Mesh::canonical()?;
+    // What is wrong with the landmarks names their file.
+    unwrap(&image, &points, &mesh, options).map_err(|e| match e {
+        Error::Invalid { field, expected } if field == "landmarks" => {
+            Error::input(landmarks, expected)
+        }
+        e => e,
+    })
 }
 
 /// A UV albedo (linear RGB [n²·3]) as a 16-bit sRGB RGBA PNG, alpha = `mask` (which
@@ -68,7 +74,14 @@ fn grey_png(values: impl Iterator<Item = u8>, n: usize) -> Result<Vec<u8>> {
     crate::io::png_bytes(img.into())
 }
 
-fn write(dir: &Path, u: &Unwrapped, job: &UnwrapJob) -> Result<()> {
+/// `u`'s files into `dir`: albedo.png, mask.png, shading.png, unwrap.json.
+pub fn write(
+    dir: &Path,
+    u: &Unwrapped,
+    photo: &Path,
+    landmarks: &Path,
+    options: &UnwrapOptions,
+) -> Result<()> {
     let n = u.size;
     write_atomic(&dir.join("albedo.png"), &albedo_png(n, &u.albedo, &u.mask)?)?;
     write_atomic(
@@ -88,9 +101,9 @@ fn write(dir: &Path, u: &Unwrapped, job: &UnwrapJob) -> Result<()> {
     write_json(
         &dir.join("unwrap.json"),
         &serde_json::json!({
-            "photo": job.photo,
-            "landmarks": job.landmarks,
-            "options": job.options,
+            "photo": photo,
+            "landmarks": landmarks,
+            "options": options,
             "mesh": "embedded MediaPipe canonical face mesh (data/mesh/)",
             "fit": u.fit,
             "sh": u.sh,

@@ -72,6 +72,16 @@ impl FacePlan {
         })
     }
 
+    /// Start the head's walk at `pose`'s rotation (a photo's): every frame's angles are offset
+    /// by it, so frame 0 is `pose` and the motion is the scene's around it.
+    pub fn start_at(&mut self, pose: &Pose) {
+        for p in &mut self.poses {
+            p.yaw_deg += pose.yaw_deg;
+            p.pitch_deg += pose.pitch_deg;
+            p.roll_deg += pose.roll_deg;
+        }
+    }
+
     fn renderer(&self) -> Renderer<'_> {
         Renderer {
             mesh: &self.mesh,

@@ -10,13 +10,14 @@
 //! The stages, one file each: `plan` (the job, its manifest and shard, the PPG's blood scale),
 //! `sources` (the maps, light and camera), `colour` (a pixel's colour: spectral or the table),
 //! `effects` (motion, intensity, exposure, noise, quantisation per frame), `face` (the
-//! scene's `[render]`: the albedo drawn on a face mesh, posed and SH-shaded) and `output` (the
-//! files).
+//! scene's `[render]`: the albedo drawn on a face mesh, posed and SH-shaded), `photo` (`--photo`:
+//! unwrap, decompose, and the photo's pose and light for the render) and `output` (the files).
 
 pub mod colour;
 pub mod effects;
 pub mod face;
 pub mod output;
+pub mod photo;
 pub mod plan;
 pub mod sources;
 
@@ -57,15 +58,29 @@ fn check_job(job: &Job) -> Result<()> {
     Ok(())
 }
 
-/// The job's source (truth or decomposition) under the scene, resized as asked.
-fn job_source(job: &Job, scene: &Scene, backend: crate::backend::Backend) -> Result<Source> {
-    let mut source = match (&job.truth, &job.albedo, &job.checkpoint) {
-        (Some(t), None, None) => Source::from_truth(t, scene)?,
-        (None, Some(a), Some(c)) => Source::from_decomposition(a, c, backend)?,
+/// The job's source (truth, decomposition or photo) under the scene, resized as asked; with a
+/// photo, what it fixes for the render.
+fn job_source(
+    job: &Job,
+    scene: &Scene,
+    backend: crate::backend::Backend,
+) -> Result<(Source, Option<photo::PhotoStart>)> {
+    let (mut source, start) = match (&job.truth, &job.albedo, &job.photo, &job.checkpoint) {
+        (Some(t), None, None, None) => (Source::from_truth(t, scene)?, None),
+        (None, Some(a), None, Some(c)) => (Source::from_decomposition(a, c, backend)?, None),
+        (None, None, Some(p), Some(c)) => {
+            let landmarks = job
+                .landmarks
+                .as_ref()
+                .ok_or_else(|| Error::invalid("--landmarks", "the photo's landmarks CSV"))?;
+            let rounds = job.exposure.unwrap_or(photo::DEFAULT_EXPOSURE_ROUNDS);
+            let (s, start) = photo::from_photo(p, landmarks, c, rounds, backend)?;
+            (s, Some(start))
+        }
         _ => {
             return Err(Error::invalid(
                 "source",
-                "either --truth SIM_DIR/ID, or --albedo FILE with --checkpoint RUN",
+                "either --truth SIM_DIR/ID, --albedo FILE with --checkpoint RUN, or --photo FILE with --landmarks FILE and --checkpoint RUN",
             ));
         }
     };
@@ -76,7 +91,7 @@ fn job_source(job: &Job, scene: &Scene, backend: crate::backend::Backend) -> Res
         }
         source.resize(size);
     }
-    Ok(source)
+    Ok((source, start))
 }
 
 /// A spot check of the table against the spectral decode on frame 0's maps (every 7th skin
@@ -102,12 +117,18 @@ pub fn synthesize(
     progress: bool,
 ) -> Result<Report> {
     let started = std::time::Instant::now();
-    let scene = match &job.scene {
+    let mut scene = match &job.scene {
         Some(p) => Scene::load(p)?,
         None => Scene::default(),
     };
     check_job(job)?;
-    let source = job_source(job, &scene, backend)?;
+    let (source, start) = job_source(job, &scene, backend)?;
+    if let Some(s) = &start {
+        // A photo's video is a rendered face, lit as the photo was.
+        let mut spec = scene.render.take().unwrap_or_default();
+        spec.sh = crate::render::sh::ShSpec::Coefficients(s.sh.to_vec());
+        scene.render = Some(spec);
+    }
     let frames = (job.seconds * job.fps).round() as usize;
     if frames < 2 {
         return Err(Error::invalid("--seconds", "at least 2 frames"));
@@ -129,7 +150,11 @@ pub fn synthesize(
         .map(|t| table_spot_check(t, &spectral, &source, scale[0]));
     let mut plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
     if let Some(spec) = &scene.render {
-        plan.face = Some(face::FacePlan::new(spec, frames, seed)?);
+        let mut face = face::FacePlan::new(spec, frames, seed)?;
+        if let Some(s) = &start {
+            face.start_at(&s.pose);
+        }
+        plan.face = Some(face);
     }
     let lookup: Box<Lookup> = match &table {
         Some(t) => Box::new(move |m, b| t.rgb(m, b)),
@@ -160,6 +185,9 @@ pub fn synthesize(
         crate::video::ffmpeg::encode(&frames_dir, job.fps, &root.join("video.mkv"))?;
     }
     write_ppg_csv(&root, job.fps, &p, &scale)?;
+    if let (Some(s), Some(photo), Some(landmarks)) = (&start, &job.photo, &job.landmarks) {
+        photo::write(&root.join("photo"), s, photo, landmarks)?;
+    }
     match (&plan.face, every_frame_skin) {
         (Some(face), Some(skin)) => {
             write_mask(&root, &skin, n)?;
@@ -186,6 +214,7 @@ pub fn synthesize(
                          "mask.png": if scene.render.is_some() { "pixels that are skin in every frame" } else { "skin pixels that stay inside the face under the scene's motion" },
                          "masks": if scene.render.is_some() { "masks/mask_NNNNN.png: each frame's skin (rasterised, eyes and mouth excluded, facing the camera)" } else { "not written (no [render])" },
                          "poses.csv": if scene.render.is_some() { "the head pose of every frame (degrees, cm)" } else { "not written (no [render])" },
+                         "photo": if start.is_some() { "photo/: the unwrap (albedo.png, mask.png, shading.png, unwrap.json) and its decomposition (ID_fmel/fblood .npy and .png, ID_recon.png, ID_params.json)" } else { "not written (no --photo)" },
                          "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },
             "render_camera": plan.face.as_ref().map(|f| serde_json::to_value(f.camera).unwrap_or_default()),
             "versions": crate::io::versions(),

@@ -84,6 +84,15 @@ pub struct Job {
     pub albedo: Option<PathBuf>,
     #[serde(default)]
     pub checkpoint: Option<PathBuf>,
+    /// A face photo (with `landmarks` and `checkpoint`): unwrapped, decomposed and rendered
+    /// from its own pose and light.
+    #[serde(default)]
+    pub photo: Option<PathBuf>,
+    #[serde(default)]
+    pub landmarks: Option<PathBuf>,
+    /// Exposure search rounds for a photo's decomposition (default 4).
+    #[serde(default)]
+    pub exposure: Option<usize>,
     #[serde(default)]
     pub scene: Option<PathBuf>,
     #[serde(default)]
@@ -160,6 +169,8 @@ impl Manifest {
                 j.truth = j.truth.as_deref().map(fix);
                 j.albedo = j.albedo.as_deref().map(fix);
                 j.checkpoint = j.checkpoint.as_deref().map(fix);
+                j.photo = j.photo.as_deref().map(fix);
+                j.landmarks = j.landmarks.as_deref().map(fix);
                 j.scene = j.scene.as_deref().map(fix);
                 if !j.ppg.starts_with("synthetic") {
                     j.ppg = fix(Path::new(&j.ppg)).display().to_string();

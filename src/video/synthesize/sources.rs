@@ -124,18 +124,27 @@ impl Source {
         backend: crate::backend::Backend,
     ) -> Result<Self> {
         let d = crate::learn::decompose::Decomposer::open(run, backend)?.image(albedo, None)?;
-        Ok(Self {
-            id: d.id,
+        let describe = json!({ "albedo": albedo.display().to_string(), "checkpoint": run.display().to_string(),
+                               "decomposition": d.params });
+        Ok(Self::from_decomposed(&d, describe))
+    }
+
+    /// A decomposition's maps, light and camera.
+    pub fn from_decomposed(
+        d: &crate::learn::decompose::Decomposed,
+        describe: serde_json::Value,
+    ) -> Self {
+        Self {
+            id: d.id.clone(),
             size: d.size,
             fmel: d.fmel.iter().map(|&v| v as f64).collect(),
             fblood: d.fblood.iter().map(|&v| v as f64).collect(),
             mask: d.mask.iter().map(|&m| m > 0.5).collect(),
-            grid: d.grid,
-            light: d.light,
-            camera: d.sensitivities,
-            describe: json!({ "albedo": albedo.display().to_string(), "checkpoint": run.display().to_string(),
-                              "decomposition": d.params }),
-        })
+            grid: d.grid.clone(),
+            light: d.light.clone(),
+            camera: d.sensitivities.clone(),
+            describe,
+        }
     }
 
     /// Replace light and camera with the scene's fixed ones, where it fixes them.
