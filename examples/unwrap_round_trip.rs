@@ -1,6 +1,9 @@
 //! Does the decomposition survive `unwrap`? One simulated mesh-layout albedo per Fitzpatrick
 //! type (256², seed 2027) rendered as a 512 px 8-bit photo (`photo::synthetic`, `side` light,
-//! yaw ±10°, pitch −5°, roll 3°), unwrapped, and decomposed by a trained run; the same albedo
+//! yaw ±10°, pitch −5°, roll 3°), exposed as a camera would (the light scaled so the albedo's
+//! mean linear luminance is 0.18 before shading), unwrapped, brought back to the albedo's scale
+//! (the one least-squares gain against the true albedo over the kept texels: what `unwrap`
+//! cannot know, and the exposure search's job), and decomposed by a trained run; the same albedo
 //! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
 //! visible pixels (the run's size; a pixel is visible when every texel under it was kept).
 //!
@@ -71,7 +74,7 @@ fn main() -> Result<()> {
         [Agreement::default(), Agreement::default()],
     ];
     println!(
-        "| type | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure gain (unwrapped) |\n|---|---|---|---|---|---|---|"
+        "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) |\n|---|---|---|---|---|---|---|---|"
     );
     for i in 0..6 {
         let truth = sim.sample(2027, i)?;
@@ -86,8 +89,26 @@ fn main() -> Result<()> {
             rgb: &truth.linear_rgb,
             mask: &truth.mask,
         };
-        let (photo, landmarks) = render_photo(&albedo, &mesh, &pose, &sh, 512, 24.0);
-        let u: Unwrapped = unwrap(&photo, &landmarks, &mesh, &UnwrapOptions::default())?;
+        let lum = |c: &[f64]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        let skin: Vec<usize> = (0..N * N).filter(|&k| truth.mask[k]).collect();
+        let mean = skin
+            .iter()
+            .map(|&k| lum(&truth.linear_rgb[k * 3..k * 3 + 3]))
+            .sum::<f64>()
+            / skin.len() as f64;
+        let exposure = 0.18 / mean.max(1e-6);
+        let lit = sh.map(|c| c.map(|v| v * exposure));
+        let (photo, landmarks) = render_photo(&albedo, &mesh, &pose, &lit, 512, 24.0);
+        let mut u: Unwrapped = unwrap(&photo, &landmarks, &mesh, &UnwrapOptions::default())?;
+        let (mut tu, mut uu) = (0.0, 0.0);
+        for k in (0..N * N).filter(|&k| u.mask[k] && truth.mask[k]) {
+            for c in 0..3 {
+                tu += truth.linear_rgb[k * 3 + c] * u.albedo[k * 3 + c];
+                uu += u.albedo[k * 3 + c].powi(2);
+            }
+        }
+        let back = tu / uu.max(1e-300);
+        u.albedo.iter_mut().for_each(|v| *v *= back);
         let (tp, up) = (
             dir.path().join(format!("true_{i}.png")),
             dir.path().join(format!("unwrapped_{i}.png")),
@@ -116,7 +137,7 @@ fn main() -> Result<()> {
             row.push(format!("{:.3} | {:.3}", a.pearson(), b.pearson()));
         }
         println!(
-            "| {} | {} | {} | {} | {:.2} |",
+            "| {} | ×{exposure:.1} | {} | {} | {} | {:.2} |",
             truth.truth.skin_type,
             inside.len(),
             row[0],
@@ -125,7 +146,7 @@ fn main() -> Result<()> {
         );
     }
     println!(
-        "| all (pooled) | | {:.3} | {:.3} | {:.3} | {:.3} | |",
+        "| all (pooled) | | | {:.3} | {:.3} | {:.3} | {:.3} | |",
         scores[0][0].pearson(),
         scores[0][1].pearson(),
         scores[1][0].pearson(),

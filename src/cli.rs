@@ -71,6 +71,12 @@ pub struct UnwrapArgs {
     /// Keep texels whose posed normal points at least this much toward the camera (z).
     #[arg(long, default_value_t = 0.3)]
     pub min_facing: f64,
+    /// What the SH light is fitted to: `pigment` (log RGB blind to melanin and blood) or `red`.
+    #[arg(long, value_enum, default_value_t = crate::photo::unwrap::LightFit::Pigment)]
+    pub light_fit: crate::photo::unwrap::LightFit,
+    /// Whose normals shade the texels: `canonical` (the mesh's, posed) or `landmarks` (the face's own shape).
+    #[arg(long, value_enum, default_value_t = crate::photo::unwrap::Normals::Canonical)]
+    pub normals: crate::photo::unwrap::Normals,
     #[arg(long)]
     pub force: bool,
 }
@@ -666,6 +672,8 @@ fn unwrap(a: UnwrapArgs) -> Result<()> {
         options: crate::photo::unwrap::UnwrapOptions {
             size: a.size,
             min_facing: a.min_facing,
+            fit: a.light_fit,
+            normals: a.normals,
         },
         force: a.force,
     };

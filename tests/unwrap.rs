@@ -3,7 +3,7 @@
 //! unwrapped. The recovered albedo, shading and pose are scored against the truth.
 
 use biofacenet::photo::synthetic::{UvAlbedo, render_photo};
-use biofacenet::photo::unwrap::{UnwrapOptions, texel_normal, unwrap, uv_fragments};
+use biofacenet::photo::unwrap::{LightFit, UnwrapOptions, texel_normal, unwrap, uv_fragments};
 use biofacenet::render::mesh::Mesh;
 use biofacenet::render::pose::Pose;
 use biofacenet::render::sh::{Coefficients, ShSpec, basis, deca_constants};
@@ -17,25 +17,32 @@ fn gain(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>() / a.iter().map(|x| x * x).sum::<f64>()
 }
 
-/// The `side` preset (shading within 5 % RMS: the bar), and the same with band-2 terms
-/// as a real directional light has (measured 5.2 %, held to 6 %: the band-2 ridge's cost).
+/// The `side` preset, and the same with band-2 terms as a real directional light has; shading
+/// within 5 % RMS (the bar) for both.
 fn lights() -> Vec<(&'static str, Coefficients, f64)> {
     let side = ShSpec::Preset("side".into()).coefficients().unwrap();
     let mut band2 = side;
     for (j, v) in [(4, 0.15), (5, -0.1), (7, 0.1), (8, 0.12)] {
         band2[j] = [v; 3];
     }
-    vec![("side", side, 0.05), ("side + band 2", band2, 0.06)]
+    vec![("side", side, 0.05), ("side + band 2", band2, 0.05)]
 }
 
 #[test]
 fn unwrap_recovers_albedo_shading_and_pose() {
     for (name, sh, max_shading_err) in lights() {
-        round_trip(name, &sh, max_shading_err);
+        let pigment = round_trip(name, &sh, LightFit::Pigment, max_shading_err);
+        // The light fitted to red (the skin's structure leaks into it) does worse.
+        let red = round_trip(name, &sh, LightFit::Red, 0.10);
+        assert!(
+            pigment < red,
+            "{name}: pigment fit {pigment:.4}, red {red:.4}"
+        );
     }
 }
 
-fn round_trip(name: &str, sh: &Coefficients, max_shading_err: f64) {
+/// Unwrap the rendered photo; the shading's relative RMS error.
+fn round_trip(name: &str, sh: &Coefficients, fit: LightFit, max_shading_err: f64) -> f64 {
     let n = 256;
     let sim = Simulator::new(n, &Scene::default())
         .unwrap()
@@ -55,7 +62,11 @@ fn round_trip(name: &str, sh: &Coefficients, max_shading_err: f64) {
         mask: &truth.mask,
     };
     let (photo, landmarks) = render_photo(&albedo, &mesh, &pose, sh, 512, PX_PER_CM);
-    let u = unwrap(&photo, &landmarks, &mesh, &UnwrapOptions::default()).unwrap();
+    let opts = UnwrapOptions {
+        fit,
+        ..UnwrapOptions::default()
+    };
+    let u = unwrap(&photo, &landmarks, &mesh, &opts).unwrap();
     let kept: Vec<usize> = (0..n * n).filter(|&k| u.mask[k] && truth.mask[k]).collect();
     assert!(
         kept.len() > n * n / 5,
@@ -104,7 +115,7 @@ fn round_trip(name: &str, sh: &Coefficients, max_shading_err: f64) {
         / mean;
     let f = &u.fit;
     println!(
-        "{name}: kept {} texels, albedo PSNR {psnr:.2} dB (gain {g:.4}), shading relative RMS {rel:.4}, yaw {:.3} pitch {:.3} roll {:.3}, scale {:.4} px/cm",
+        "{name}, {fit:?} fit: kept {} texels, albedo PSNR {psnr:.2} dB (gain {g:.4}), shading relative RMS {rel:.4}, yaw {:.3} pitch {:.3} roll {:.3}, scale {:.4} px/cm",
         kept.len(),
         f.pose.yaw_deg,
         f.pose.pitch_deg,
@@ -128,6 +139,7 @@ fn round_trip(name: &str, sh: &Coefficients, max_shading_err: f64) {
         "scale {}",
         f.px_per_cm
     );
+    rel
 }
 
 /// The landmarks with row 5's x replaced by NaN (file line 7).

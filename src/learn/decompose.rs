@@ -123,22 +123,28 @@ impl Decomposer {
         }
     }
 
-    /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced
-    /// (relative squared error over the mask), searched on log2 g: 0, then whole stops outward
+    /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced (the
+    /// run's own objective on the input in its units: relative squared error over the mask
+    /// plus the run's camera prior on b, `camera_prior_per_relative_error`), searched on log2 g: 0, then whole stops outward
     /// while the outermost is the best (to ±`MAX_EXPOSURE_STOPS`), then ±½, ±¼, … around the
     /// best, one halving per further round (`exposure_rounds`; 3 rounds on an input near the
     /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
-        let at = |log2_g: f64| -> Result<(f64, Decomposed)> {
+        let prior = self.camera_prior_per_relative_error(rgb, mask);
+        let at = |log2_g: f64| -> Result<(f64, f64, Decomposed)> {
             let g = log2_g.exp2();
             let scaled: Vec<f32> = rgb.iter().map(|v| v / g as f32).collect();
             let d = self.linear(file, scaled.clone(), mask.to_vec())?;
-            Ok((relative_error(&scaled, &d.recon_hwc, mask), d))
+            let e = relative_error(&scaled, &d.recon_hwc, mask);
+            let b2: f64 = d.params["camera"]["b"].as_array().map_or(0.0, |b| {
+                b.iter().filter_map(|v| v.as_f64()).map(|v| v * v).sum()
+            });
+            Ok((e, e + prior * b2, d))
         };
         let mut tried = Vec::new();
         let mut consider = |lg: f64, best: Option<(f64, f64, Decomposed)>| -> Result<_> {
-            let (e, d) = at(lg)?;
-            tried.push(json!({ "log2_gain": lg, "relative_error": e, "camera_b": d.params["camera"]["b"] }));
+            let (rel, e, d) = at(lg)?;
+            tried.push(json!({ "log2_gain": lg, "relative_error": rel, "objective": e, "camera_b": d.params["camera"]["b"] }));
             Ok(match best {
                 Some(b) if b.1 <= e => b,
                 _ => (lg, e, d),
@@ -171,10 +177,35 @@ impl Decomposer {
             "gain": g,
             "search_rounds": self.exposure_rounds,
             "tried": tried,
-            "relative_error": best_e,
-            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain",
+            "objective": best_e,
+            "camera_prior_weight": prior,
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; the gain minimises the run's own objective on the input in its units: relative error + camera_prior_weight · |b|²",
         });
         Ok(best)
+    }
+
+    /// The run's training objective (w_appearance · appearance + w_camera_prior · |b|²) on
+    /// this input, divided by its appearance weight in relative-error units: the weight of
+    /// |b|² beside the relative squared error.
+    fn camera_prior_per_relative_error(&self, rgb: &[f32], mask: &[f32]) -> f64 {
+        let n = mask.len();
+        let (mut energy, mut count) = (0.0, 0.0);
+        for k in (0..n).filter(|&k| mask[k] > 0.5) {
+            for c in 0..3 {
+                energy += (rgb[c * n + k] as f64).powi(2);
+                count += 1.0;
+            }
+        }
+        let t = &self.cfg.train;
+        let per = match t.appearance {
+            crate::learn::config::Appearance::L2 => energy,
+            crate::learn::config::Appearance::RelativeL2 => count,
+        };
+        if t.w_appearance > 0.0 && per > 0.0 {
+            t.w_camera_prior / (t.w_appearance * per)
+        } else {
+            0.0
+        }
     }
 
     /// Decompose linear RGB `rgb` (planar, [3·H·W] at the run's size) with `mask` [H·W];

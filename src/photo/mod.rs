@@ -6,6 +6,7 @@
 
 pub mod fit;
 pub mod landmarks;
+pub mod pigment;
 pub mod regions;
 pub mod synthetic;
 pub mod unwrap;

@@ -84,6 +84,32 @@ pub struct UnwrapOptions {
     pub size: usize,
     /// Keep texels whose posed normal has at least this z (toward the camera).
     pub min_facing: f64,
+    /// What the SH light is fitted to.
+    pub fit: LightFit,
+    /// Whose normals shade the texels.
+    pub normals: Normals,
+}
+
+const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// Which surface's normals shade the texels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Normals {
+    /// The canonical mesh's, posed by the fit.
+    Canonical,
+    /// The landmarks' own surface (x, y and MediaPipe's relative z): the face's shape.
+    Landmarks,
+}
+
+/// The texel brightness the SH light is fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LightFit {
+    /// The red channel (melanin and blood change it least of the three).
+    Red,
+    /// The log-RGB combination blind to small melanin and blood changes (`photo::pigment`).
+    Pigment,
 }
 
 impl Default for UnwrapOptions {
@@ -91,6 +117,8 @@ impl Default for UnwrapOptions {
         Self {
             size: 256,
             min_facing: 0.3,
+            fit: LightFit::Pigment,
+            normals: Normals::Canonical,
         }
     }
 }
@@ -101,8 +129,10 @@ pub struct Stats {
     /// Texels the mesh's UV triangles cover, and those kept (visible skin).
     pub covered_texels: usize,
     pub kept_texels: usize,
-    /// RMS of the SH fit's residual over the mean (kept texels, red channel).
+    /// RMS of the SH fit's residual over the mean (kept texels, the fitted brightness).
     pub sh_relative_rms: f64,
+    /// The log-RGB weights the light was fitted to (`pigment`); None: the red channel.
+    pub light_weights: Option<[f64; 3]>,
     /// Kept texels whose albedo reached 1 in some channel (clipped there).
     pub clipped_texels: usize,
 }
@@ -119,6 +149,15 @@ pub struct Unwrapped {
     pub sh: Coefficients,
     pub fit: Fit,
     pub stats: Stats,
+}
+
+/// The kept texels' per-channel median linear RGB.
+fn median_rgb(texels: &[Texel]) -> [f64; 3] {
+    std::array::from_fn(|c| {
+        let mut v: Vec<f64> = texels.iter().map(|t| t.rgb[c]).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    })
 }
 
 /// A kept texel: its index, colour and posed normal.
@@ -153,7 +192,18 @@ pub fn unwrap(
             ),
         ));
     }
-    let (sh_grey, rel_rms) = fit_white_sh(&texels);
+    let weights = match opts.fit {
+        LightFit::Red => None,
+        LightFit::Pigment => crate::photo::pigment::shading_weights(median_rgb(&texels))?,
+    };
+    let (sh_grey, rel_rms) = match &weights {
+        Some(w) => fit_white_sh(
+            &texels,
+            &|c| crate::photo::pigment::brightness(c, w),
+            PIGMENT_BAND2_RIDGE,
+        ),
+        None => fit_white_sh(&texels, &|c| c[0], RED_BAND2_RIDGE),
+    };
     let k9 = deca_constants();
     let n = opts.size;
     let (mut albedo, mut mask, mut shading) =
@@ -188,6 +238,7 @@ pub fn unwrap(
             covered_texels: covered,
             kept_texels: kept,
             sh_relative_rms: rel_rms,
+            light_weights: weights,
             clipped_texels: clipped,
         },
     })
@@ -204,6 +255,29 @@ fn visible_texels(
     let n = opts.size;
     let texel_frags = uv_fragments(mesh, n);
     let zbuffer = photo_zbuffer(photo, landmarks, mesh);
+    // Normals: the canonical mesh's, posed; or the landmarks' own surface (the face's shape as
+    // MediaPipe saw it), already in the camera's frame.
+    let shaped;
+    let (normal_mesh, rotation) = match opts.normals {
+        Normals::Canonical => (mesh, fit.rotation),
+        Normals::Landmarks => {
+            let (w, h) = (photo.width as f64, photo.height as f64);
+            let positions: Vec<[f64; 3]> = landmarks
+                .points
+                .iter()
+                .map(|&p| {
+                    let q = crate::photo::fit::camera_point(p, w, h);
+                    [q[0], q[1], q[2]]
+                })
+                .collect();
+            shaped = Mesh {
+                normals: crate::render::mesh::vertex_normals(&positions, &mesh.tris),
+                positions,
+                ..mesh.clone()
+            };
+            (&shaped, IDENTITY)
+        }
+    };
     // Hidden: more than half a centimetre behind what the photo shows there.
     let tolerance = 0.5 * fit.px_per_cm;
     let lm = &landmarks.points;
@@ -226,7 +300,7 @@ fn visible_texels(
                 p[c] += b[i] * lm[tri[i]][c];
             }
         }
-        let normal = texel_normal(mesh, &texel_frags, k, &fit.rotation);
+        let normal = texel_normal(normal_mesh, &texel_frags, k, &rotation);
         if normal[2] < opts.min_facing || !shown(&zbuffer, p, t, tolerance) {
             continue;
         }
@@ -283,25 +357,21 @@ fn shown(z: &Fragments, p: [f64; 3], t: u32, tolerance: f64) -> bool {
     z.tri[q] == t || (z.tri[q] != NONE && p[2] <= z.depth[q] + tolerance)
 }
 
-/// The channel the light is fitted to: red, the one least changed by melanin and blood (the
-/// albedo's structure that would otherwise pass for shading).
-fn fit_channel(c: [f64; 3]) -> f64 {
-    c[0]
-}
+/// Ridge weight on the band-2 coefficients for the red fit, relative to the data's weight: the
+/// kept normals span a cap facing the camera, where band 2 trades off against the albedo's own
+/// structure in red (cheeks, lips). Measured on the round trip (`tests/unwrap.rs`, `side`):
+/// shading error 5.8 % with none, 4.5 % at 0.1. The pigment fit does not see that structure
+/// and needs none (0.12 % / 0.13 % with none, 0.05 % / 2.1 % at 0.1, without / with band 2).
+const RED_BAND2_RIDGE: f64 = 0.1;
+const PIGMENT_BAND2_RIDGE: f64 = 0.0;
 
-/// Ridge weight on the band-2 coefficients, relative to the data's weight: the kept normals
-/// span a cap facing the camera, where band 2 is ill-conditioned and trades off against the
-/// albedo's own structure (cheeks, lips). Measured on the round trip (`tests/unwrap.rs`):
-/// shading error 5.8 % with none, 4.5 % at 0.1.
-const BAND2_RIDGE: f64 = 0.1;
-
-/// One white SH light for the texels' red channel (Huber-weighted least squares, 6 rounds),
-/// scaled to mean shading 1; and the fit's relative RMS residual.
-fn fit_white_sh(texels: &[Texel]) -> ([f64; 9], f64) {
+/// One white SH light for the texels' brightness `fit` (Huber-weighted least squares, 6
+/// rounds), scaled to mean shading 1; and the fit's relative RMS residual.
+fn fit_white_sh(texels: &[Texel], fit: &dyn Fn([f64; 3]) -> f64, ridge: f64) -> ([f64; 9], f64) {
     let k9 = deca_constants();
     let rows: Vec<([f64; 9], f64)> = texels
         .iter()
-        .map(|t| (basis(t.normal, &k9), fit_channel(t.rgb)))
+        .map(|t| (basis(t.normal, &k9), fit(t.rgb)))
         .collect();
     let mut weights = vec![1.0; rows.len()];
     let mut l = SVector::<f64, 9>::zeros();
@@ -309,7 +379,7 @@ fn fit_white_sh(texels: &[Texel]) -> ([f64; 9], f64) {
         let mut ata = SMatrix::<f64, 9, 9>::identity() * 1e-9;
         let wsum: f64 = weights.iter().sum();
         for j in 4..9 {
-            ata[(j, j)] += BAND2_RIDGE * wsum * k9[j] * k9[j];
+            ata[(j, j)] += ridge * wsum * k9[j] * k9[j];
         }
         let mut aty = SVector::<f64, 9>::zeros();
         for ((b, y), w) in rows.iter().zip(&weights) {
