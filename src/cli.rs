@@ -77,6 +77,9 @@ pub struct UnwrapArgs {
     /// Whose normals shade the texels: `canonical` (the mesh's, posed) or `landmarks` (the face's own shape).
     #[arg(long, value_enum, default_value_t = crate::photo::unwrap::Normals::Canonical)]
     pub normals: crate::photo::unwrap::Normals,
+    /// Drop texels darker than this share of the median skin luminance (hair, brows); 0: none.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_luminance: f64,
     #[arg(long)]
     pub force: bool,
 }
@@ -659,6 +662,12 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
 }
 
 fn unwrap(a: UnwrapArgs) -> Result<()> {
+    if !(a.min_luminance.is_finite() && (0.0..1.0).contains(&a.min_luminance)) {
+        return Err(Error::invalid(
+            "--min-luminance",
+            format!("a share in [0, 1), got {}", a.min_luminance),
+        ));
+    }
     if !(a.min_facing.is_finite() && (0.0..1.0).contains(&a.min_facing)) {
         return Err(Error::invalid(
             "--min-facing",
@@ -674,6 +683,7 @@ fn unwrap(a: UnwrapArgs) -> Result<()> {
             min_facing: a.min_facing,
             fit: a.light_fit,
             normals: a.normals,
+            min_luminance: a.min_luminance,
         },
         force: a.force,
     };

@@ -88,6 +88,9 @@ pub struct UnwrapOptions {
     pub fit: LightFit,
     /// Whose normals shade the texels.
     pub normals: Normals,
+    /// Drop texels whose albedo luminance is below this share of the kept texels' median
+    /// (hair over the forehead, brows, deep shadow); 0: keep all.
+    pub min_luminance: f64,
 }
 
 const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -119,6 +122,7 @@ impl Default for UnwrapOptions {
             min_facing: 0.3,
             fit: LightFit::Pigment,
             normals: Normals::Canonical,
+            min_luminance: 0.5,
         }
     }
 }
@@ -135,6 +139,8 @@ pub struct Stats {
     pub light_weights: Option<[f64; 3]>,
     /// Kept texels whose albedo reached 1 in some channel (clipped there).
     pub clipped_texels: usize,
+    /// Texels dropped as too dark for skin (hair, brows, deep shadow: `min_luminance`).
+    pub dark_texels: usize,
 }
 
 /// An unwrapped photo.
@@ -149,6 +155,27 @@ pub struct Unwrapped {
     pub sh: Coefficients,
     pub fit: Fit,
     pub stats: Stats,
+}
+
+/// Unmask texels whose albedo luminance is below `share` of the masked median; how many.
+fn drop_dark(albedo: &[f64], mask: &mut [bool], share: f64) -> usize {
+    let lum = |k: usize| {
+        0.2126 * albedo[k * 3] + 0.7152 * albedo[k * 3 + 1] + 0.0722 * albedo[k * 3 + 2]
+    };
+    let mut v: Vec<f64> = (0..mask.len()).filter(|&k| mask[k]).map(lum).collect();
+    if share <= 0.0 || v.is_empty() {
+        return 0;
+    }
+    v.sort_by(f64::total_cmp);
+    let floor = share * v[v.len() / 2];
+    let mut dropped = 0;
+    for k in 0..mask.len() {
+        if mask[k] && lum(k) < floor {
+            mask[k] = false;
+            dropped += 1;
+        }
+    }
+    dropped
 }
 
 /// The kept texels' per-channel median linear RGB.
@@ -226,6 +253,7 @@ pub fn unwrap(
         mask[t.k] = true;
         shading[t.k] = s;
     }
+    let dark = drop_dark(&albedo, &mut mask, opts.min_luminance);
     let kept = mask.iter().filter(|m| **m).count();
     Ok(Unwrapped {
         size: n,
@@ -240,6 +268,7 @@ pub fn unwrap(
             sh_relative_rms: rel_rms,
             light_weights: weights,
             clipped_texels: clipped,
+            dark_texels: dark,
         },
     })
 }
