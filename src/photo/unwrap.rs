@@ -159,9 +159,8 @@ pub struct Unwrapped {
 
 /// Unmask texels whose albedo luminance is below `share` of the masked median; how many.
 fn drop_dark(albedo: &[f64], mask: &mut [bool], share: f64) -> usize {
-    let lum = |k: usize| {
-        0.2126 * albedo[k * 3] + 0.7152 * albedo[k * 3 + 1] + 0.0722 * albedo[k * 3 + 2]
-    };
+    let lum =
+        |k: usize| 0.2126 * albedo[k * 3] + 0.7152 * albedo[k * 3 + 1] + 0.0722 * albedo[k * 3 + 2];
     let mut v: Vec<f64> = (0..mask.len()).filter(|&k| mask[k]).map(lum).collect();
     if share <= 0.0 || v.is_empty() {
         return 0;
