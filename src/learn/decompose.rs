@@ -123,52 +123,60 @@ impl Decomposer {
         }
     }
 
-    /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced (the
-    /// run's own objective on the input in its units: relative squared error over the mask
-    /// plus the run's camera prior on b, `camera_prior_per_relative_error`), searched on log2 g: 0, then whole stops outward
+    /// With the exposure the input has: the gain g for which `rgb / g` is best reproduced
+    /// (relative squared error over the mask), searched on log2 g: 0, then whole stops outward
     /// while the outermost is the best (to ±`MAX_EXPOSURE_STOPS`), then ±½, ±¼, … around the
     /// best, one halving per further round (`exposure_rounds`; 3 rounds on an input near the
     /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
+    /// Among the gains tried whose error is within `EXPOSURE_TIE` of the least, the one with
+    /// the smallest camera |b| is kept (b jumps between near-equal fits; the prior's choice).
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
-        let prior = self.camera_prior_per_relative_error(rgb, mask);
-        let at = |log2_g: f64| -> Result<(f64, f64, Decomposed)> {
-            let g = log2_g.exp2();
+        type Try = (f64, f64, f64, Decomposed);
+        let mut tried: Vec<Try> = Vec::new();
+        let consider = |tried: &mut Vec<Try>, lg: f64| -> Result<()> {
+            let g = f64::exp2(lg);
             let scaled: Vec<f32> = rgb.iter().map(|v| v / g as f32).collect();
             let d = self.linear(file, scaled.clone(), mask.to_vec())?;
             let e = relative_error(&scaled, &d.recon_hwc, mask);
             let b2: f64 = d.params["camera"]["b"].as_array().map_or(0.0, |b| {
                 b.iter().filter_map(|v| v.as_f64()).map(|v| v * v).sum()
             });
-            Ok((e, e + prior * b2, d))
+            tried.push((lg, e, b2, d));
+            Ok(())
         };
-        let mut tried = Vec::new();
-        let mut consider = |lg: f64, best: Option<(f64, f64, Decomposed)>| -> Result<_> {
-            let (rel, e, d) = at(lg)?;
-            tried.push(json!({ "log2_gain": lg, "relative_error": rel, "objective": e, "camera_b": d.params["camera"]["b"] }));
-            Ok(match best {
-                Some(b) if b.1 <= e => b,
-                _ => (lg, e, d),
-            })
+        let best_of = |t: &[Try]| {
+            t.iter()
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(0.0, |c| c.0)
         };
-        let mut best = consider(0.0, None)?;
+        consider(&mut tried, 0.0)?;
         // Bracket: whole stops outward while the best is the outermost tried (to ×16 either
         // way), then halve around the best.
         for dir in [1.0f64, -1.0] {
             let mut lg = dir;
-            while lg.abs() <= MAX_EXPOSURE_STOPS && best.0 == lg - dir {
-                best = consider(lg, Some(best))?;
+            while lg.abs() <= MAX_EXPOSURE_STOPS && best_of(&tried) == lg - dir {
+                consider(&mut tried, lg)?;
                 lg += dir;
             }
         }
         let mut step = 0.5;
         for _ in 1..self.exposure_rounds {
-            let centre = best.0;
+            let centre = best_of(&tried);
             for lg in [centre - step, centre + step] {
-                best = consider(lg, Some(best))?;
+                consider(&mut tried, lg)?;
             }
             step /= 2.0;
         }
-        let (best_lg, best_e, mut best) = best;
+        let least = tried.iter().map(|t| t.1).fold(f64::INFINITY, f64::min);
+        let pick = (0..tried.len())
+            .filter(|&k| tried[k].1 <= least * (1.0 + EXPOSURE_TIE))
+            .min_by(|&a, &b| tried[a].2.total_cmp(&tried[b].2))
+            .unwrap_or(0);
+        let record: Vec<serde_json::Value> = tried
+            .iter()
+            .map(|t| json!({ "log2_gain": t.0, "relative_error": t.1, "camera_b": t.3.params["camera"]["b"] }))
+            .collect();
+        let (best_lg, best_e, _, mut best) = tried.swap_remove(pick);
         let g = best_lg.exp2();
         best.exposure_gain = g;
         best.recon_hwc.iter_mut().for_each(|v| *v *= g);
@@ -176,36 +184,13 @@ impl Decomposer {
         best.params["exposure"] = json!({
             "gain": g,
             "search_rounds": self.exposure_rounds,
-            "tried": tried,
-            "objective": best_e,
-            "camera_prior_weight": prior,
-            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; the gain minimises the run's own objective on the input in its units: relative error + camera_prior_weight · |b|²",
+            "tried": record,
+            "relative_error": best_e,
+            "least_relative_error": least,
+            "tie": EXPOSURE_TIE,
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b|",
         });
         Ok(best)
-    }
-
-    /// The run's training objective (w_appearance · appearance + w_camera_prior · |b|²) on
-    /// this input, divided by its appearance weight in relative-error units: the weight of
-    /// |b|² beside the relative squared error.
-    fn camera_prior_per_relative_error(&self, rgb: &[f32], mask: &[f32]) -> f64 {
-        let n = mask.len();
-        let (mut energy, mut count) = (0.0, 0.0);
-        for k in (0..n).filter(|&k| mask[k] > 0.5) {
-            for c in 0..3 {
-                energy += (rgb[c * n + k] as f64).powi(2);
-                count += 1.0;
-            }
-        }
-        let t = &self.cfg.train;
-        let per = match t.appearance {
-            crate::learn::config::Appearance::L2 => energy,
-            crate::learn::config::Appearance::RelativeL2 => count,
-        };
-        if t.w_appearance > 0.0 && per > 0.0 {
-            t.w_camera_prior / (t.w_appearance * per)
-        } else {
-            0.0
-        }
     }
 
     /// Decompose linear RGB `rgb` (planar, [3·H·W] at the run's size) with `mask` [H·W];
@@ -321,6 +306,9 @@ fn reconstruction(x: &[f32], r: &[f64], mask: &[f32]) -> serde_json::Value {
         "pixels": count / 3,
     })
 }
+
+/// Relative errors this close to the least count as equal in the exposure search (5 %).
+pub const EXPOSURE_TIE: f64 = 0.05;
 
 /// How far the exposure search reaches: ×2^±4.
 pub const MAX_EXPOSURE_STOPS: f64 = 4.0;
