@@ -168,9 +168,9 @@ fn drop_dark(albedo: &[f64], mask: &mut [bool], share: f64) -> usize {
     v.sort_by(f64::total_cmp);
     let floor = share * v[v.len() / 2];
     let mut dropped = 0;
-    for k in 0..mask.len() {
-        if mask[k] && lum(k) < floor {
-            mask[k] = false;
+    for (k, m) in mask.iter_mut().enumerate() {
+        if *m && lum(k) < floor {
+            *m = false;
             dropped += 1;
         }
     }
