@@ -33,37 +33,43 @@ fn vertex_uv(mesh: &Mesh, i: usize) -> Option<[f64; 2]> {
         .find_map(|(t, uv)| (0..3).find(|&c| t[c] == i).map(|c| mesh.uvs[uv[c]]))
 }
 
-/// Means of `map` (an `n`² UV map in the canonical layout, texel (x, y) at UV ((x+½)/n, (y+½)/n))
-/// over `mask`ed texels of each region.
-pub fn region_means(map: &[f32], mask: &[bool], n: usize) -> Result<RegionMeans> {
+/// Means of each of `maps` (`n`² UV maps in the canonical layout, texel (x, y) at UV
+/// ((x+½)/n, (y+½)/n)) over the `mask`ed texels of each region.
+pub fn region_means(maps: &[&[f32]], mask: &[bool], n: usize) -> Result<Vec<RegionMeans>> {
     let mesh = Mesh::canonical()?;
-    let mut means = [None; 3];
-    for (slot, (_, vertices, radius)) in REGIONS.iter().enumerate() {
-        let centres: Vec<[f64; 2]> = vertices
-            .iter()
-            .filter_map(|&i| vertex_uv(&mesh, i))
-            .collect();
-        let (mut sum, mut count) = (0.0, 0usize);
-        for k in (0..n * n).filter(|&k| mask[k]) {
-            let (u, v) = (
-                ((k % n) as f64 + 0.5) / n as f64,
-                ((k / n) as f64 + 0.5) / n as f64,
-            );
-            if centres
+    // Each region's masked texels, found once for all maps.
+    let texels: Vec<Vec<usize>> = REGIONS
+        .iter()
+        .map(|(_, vertices, radius)| {
+            let centres: Vec<[f64; 2]> = vertices
                 .iter()
-                .any(|c| (c[0] - u).powi(2) + (c[1] - v).powi(2) <= radius * radius)
-            {
-                sum += map[k] as f64;
-                count += 1;
-            }
-        }
-        means[slot] = (count > 0).then(|| sum / count as f64);
-    }
-    Ok(RegionMeans {
-        forehead: means[0],
-        cheeks: means[1],
-        lips: means[2],
-    })
+                .filter_map(|&i| vertex_uv(&mesh, i))
+                .collect();
+            (0..n * n)
+                .filter(|&k| mask[k])
+                .filter(|&k| {
+                    let (u, v) = (
+                        ((k % n) as f64 + 0.5) / n as f64,
+                        ((k / n) as f64 + 0.5) / n as f64,
+                    );
+                    centres
+                        .iter()
+                        .any(|c| (c[0] - u).powi(2) + (c[1] - v).powi(2) <= radius * radius)
+                })
+                .collect()
+        })
+        .collect();
+    let mean = |map: &[f32], ks: &[usize]| {
+        (!ks.is_empty()).then(|| ks.iter().map(|&k| map[k] as f64).sum::<f64>() / ks.len() as f64)
+    };
+    Ok(maps
+        .iter()
+        .map(|map| RegionMeans {
+            forehead: mean(map, &texels[0]),
+            cheeks: mean(map, &texels[1]),
+            lips: mean(map, &texels[2]),
+        })
+        .collect())
 }
 
 #[cfg(test)]
@@ -84,11 +90,11 @@ mod tests {
         let map: Vec<f32> = (0..n * n)
             .map(|k| if k / n < n / 2 { 1.0 } else { 0.0 })
             .collect();
-        let m = region_means(&map, &vec![true; n * n], n).unwrap();
+        let m = region_means(&[&map], &vec![true; n * n], n).unwrap()[0];
         assert_eq!(m.forehead, Some(1.0));
         assert_eq!(m.lips, Some(0.0));
         assert_eq!(
-            region_means(&map, &vec![false; n * n], n).unwrap().cheeks,
+            region_means(&[&map], &vec![false; n * n], n).unwrap()[0].cheeks,
             None
         );
     }

@@ -20,6 +20,7 @@ pub const DEFAULT_EXPOSURE_ROUNDS: usize = 4;
 
 /// What the photo fixes for the video besides the maps.
 pub struct PhotoStart {
+    pub options: UnwrapOptions,
     pub unwrapped: Unwrapped,
     pub decomposed: Decomposed,
     /// The photo's head rotation: the first frame's (the walk of `[render] motion` starts there).
@@ -41,7 +42,8 @@ pub fn from_photo(
     exposure_rounds: usize,
     backend: crate::backend::Backend,
 ) -> Result<(Source, PhotoStart)> {
-    let u = crate::photo::unwrap_files(photo, landmarks, &UnwrapOptions::default())?;
+    let options = UnwrapOptions::default();
+    let u = crate::photo::unwrap_files(photo, landmarks, &options)?;
     let mut dec = Decomposer::open(run, backend)?;
     dec.exposure_rounds = exposure_rounds;
     let n = u.size as u32;
@@ -60,8 +62,8 @@ pub fn from_photo(
     let g = d.exposure_gain;
     let sh = u.sh.map(|c| c.map(|v| v * g));
     let skin: Vec<bool> = d.mask.iter().map(|&m| m > 0.5).collect();
-    let fblood_regions = region_means(&d.fblood, &skin, d.size)?;
-    let fmel_regions = region_means(&d.fmel, &skin, d.size)?;
+    let regions = region_means(&[&d.fblood, &d.fmel], &skin, d.size)?;
+    let (fblood_regions, fmel_regions) = (regions[0], regions[1]);
     let pose = Pose {
         t_cm: [0.0; 3],
         ..u.fit.pose
@@ -85,6 +87,7 @@ pub fn from_photo(
     Ok((
         source,
         PhotoStart {
+            options,
             unwrapped: u,
             decomposed: d,
             pose,
@@ -99,12 +102,6 @@ pub fn from_photo(
 /// decomposition's maps, reconstruction and parameters.
 pub fn write(dir: &Path, start: &PhotoStart, photo: &Path, landmarks: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::io(dir, e))?;
-    crate::photo::write(
-        dir,
-        &start.unwrapped,
-        photo,
-        landmarks,
-        &UnwrapOptions::default(),
-    )?;
+    crate::photo::write(dir, &start.unwrapped, photo, landmarks, &start.options)?;
     write_decomposed(dir, &start.decomposed)
 }
