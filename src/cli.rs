@@ -243,6 +243,9 @@ pub struct SynthesizeArgs {
     /// Also write video.npy (float32 T×H×W×3).
     #[arg(long)]
     pub npy: bool,
+    /// Write no frame PNGs (with `--npy`: the frames only in video.npy)
+    #[arg(long, requires = "npy", conflicts_with = "encode")]
+    pub no_png: bool,
     /// Also write video.mkv: the frames as lossless FFV1 (needs ffmpeg on PATH).
     #[arg(long)]
     pub encode: bool,
@@ -584,6 +587,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         modulation,
         bits: a.bits,
         npy: a.npy,
+        no_png: a.no_png,
         encode: a.encode,
         path: a.path,
         table_size: a.table_size,

@@ -310,28 +310,21 @@ impl Simulator {
         })
     }
 
-    /// Render samples 0..count (two at a time on two threads) and hand each, in order, to `f`.
+    /// Render samples 0..count on every core (rayon, a chunk of 32 at a time) and hand each,
+    /// in order, to `f`.
     pub fn for_each_sample(
         &self,
         seed: u64,
         count: usize,
         mut f: impl FnMut(Sample) -> Result<()>,
     ) -> Result<()> {
-        for start in (0..count).step_by(2) {
-            let end = (start + 2).min(count);
-            let samples: Vec<Result<Sample>> = std::thread::scope(|s| {
-                let handles: Vec<_> = (start..end)
-                    .map(|i| s.spawn(move || self.sample(seed, i)))
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or_else(|_| {
-                            Err(Error::Internal("simulation thread panicked".into()))
-                        })
-                    })
-                    .collect()
-            });
+        use rayon::prelude::*;
+        for start in (0..count).step_by(SAMPLE_CHUNK) {
+            let end = (start + SAMPLE_CHUNK).min(count);
+            let samples: Vec<Result<Sample>> = (start..end)
+                .into_par_iter()
+                .map(|i| self.sample(seed, i))
+                .collect();
             for sample in samples {
                 f(sample?)?;
             }
@@ -510,6 +503,9 @@ pub struct SimulateOptions {
     pub layout: Layout,
 }
 
+/// Samples rendered at once by `Simulator::for_each_sample` (memory: 32 samples).
+const SAMPLE_CHUNK: usize = 32;
+
 /// Write a simulated dataset to `out` (built aside and moved into place when complete).
 pub fn simulate(out: &Path, scene: &Scene, opts: &SimulateOptions) -> Result<Vec<Truth>> {
     if opts.count == 0 {
@@ -522,34 +518,38 @@ pub fn simulate(out: &Path, scene: &Scene, opts: &SimulateOptions) -> Result<Vec
         std::fs::create_dir_all(root.join(sub)).map_err(|e| Error::io(root.join(sub), e))?;
     }
     let bar = crate::progress::bar(opts.count as u64, "simulate", opts.progress);
-    let mut truths = Vec::with_capacity(opts.count);
-    // Order and content depend only on the seed, not on the threads.
-    sim.for_each_sample(opts.seed, opts.count, |sample| {
-        let id = &sample.truth.id;
-        write_atomic(
-            &root.join("albedo").join(format!("{id}.png")),
-            &encode_png16(&sample.linear_rgb, opts.size)?,
-        )?;
-        write_atomic(
-            &root.join("mask").join(format!("{id}.png")),
-            &encode_mask(&sample.mask, opts.size)?,
-        )?;
-        write_atomic(
-            &root.join("truth").join(format!("{id}_fmel.npy")),
-            &encode_npy(&sample.fmel, opts.size)?,
-        )?;
-        write_atomic(
-            &root.join("truth").join(format!("{id}_fblood.npy")),
-            &encode_npy(&sample.fblood, opts.size)?,
-        )?;
-        write_json(
-            &root.join("truth").join(format!("{id}.json")),
-            &sample.truth,
-        )?;
-        truths.push(sample.truth);
-        bar.inc(1);
-        Ok(())
-    })?;
+    // Every sample is rendered, encoded and written on every core (rayon); order and
+    // content depend only on the seed, not on the threads.
+    use rayon::prelude::*;
+    let truths = (0..opts.count)
+        .into_par_iter()
+        .map(|i| -> Result<Truth> {
+            let sample = sim.sample(opts.seed, i)?;
+            let id = &sample.truth.id;
+            write_atomic(
+                &root.join("albedo").join(format!("{id}.png")),
+                &encode_png16(&sample.linear_rgb, opts.size)?,
+            )?;
+            write_atomic(
+                &root.join("mask").join(format!("{id}.png")),
+                &encode_mask(&sample.mask, opts.size)?,
+            )?;
+            write_atomic(
+                &root.join("truth").join(format!("{id}_fmel.npy")),
+                &encode_npy(&sample.fmel, opts.size)?,
+            )?;
+            write_atomic(
+                &root.join("truth").join(format!("{id}_fblood.npy")),
+                &encode_npy(&sample.fblood, opts.size)?,
+            )?;
+            write_json(
+                &root.join("truth").join(format!("{id}.json")),
+                &sample.truth,
+            )?;
+            bar.inc(1);
+            Ok(sample.truth)
+        })
+        .collect::<Result<Vec<Truth>>>()?;
     bar.finish_and_clear();
     let manifest = serde_json::json!({
         "command": "simulate",

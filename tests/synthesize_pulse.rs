@@ -63,8 +63,8 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
     let scene = tmp.path().join("noise.toml");
     std::fs::write(&scene, NOISE).unwrap();
     let truth = sim.join("sim_00002");
-    let run = |out: &Path, seed: &str| {
-        let o = synth(&[
+    let run_with = |out: &Path, seed: &str, extra: &[&str]| {
+        let mut args = vec![
             "--truth",
             truth.to_str().unwrap(),
             "--ppg",
@@ -78,9 +78,12 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
             "--npy",
             "--out",
             out.to_str().unwrap(),
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        let o = synth(&args);
         assert!(o.status.success(), "{}", stderr(&o));
     };
+    let run = |out: &Path, seed: &str| run_with(out, seed, &[]);
     let (a, b, c) = (
         tmp.path().join("a"),
         tmp.path().join("b"),
@@ -118,6 +121,12 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
     let header = String::from_utf8_lossy(&npy[..128]).to_string();
     assert!(header.contains("(120, 32, 32, 3)"), "{header}");
     assert!(a.join("mask.png").is_file());
+    // --no-png: the same frames, only in video.npy.
+    let d = tmp.path().join("d");
+    run_with(&d, "1", &["--no-png"]);
+    assert!(!d.join("frames").exists(), "--no-png writes no frames/");
+    assert_eq!(std::fs::read(d.join("video.npy")).unwrap(), npy);
+    assert!(d.join("mask.png").is_file() && d.join("ppg.csv").is_file());
     // No overwrite without --force.
     let o = synth(&[
         "--truth",

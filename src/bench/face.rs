@@ -64,6 +64,7 @@ fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f
         },
         bits: 8,
         npy: false,
+        no_png: false,
         encode: false,
         path: RenderPath::Auto,
         table_size: 128,

@@ -8,6 +8,7 @@ pub mod all;
 pub mod curves;
 pub mod decoder;
 pub mod face;
+pub mod ops;
 pub mod video;
 
 use std::path::Path;
@@ -80,6 +81,10 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             let rows = decoder::encoder_steps(backend, quick)?;
             print!("{}", decoder::steps_table_markdown(&rows));
         }
+        "encoder-ops" => {
+            let rows = ops::encoder_ops(backend, quick)?;
+            print!("{}", ops::ops_markdown(&rows));
+        }
         "train" => {
             let rows = decoder::train_steps(backend, quick)?;
             print!("{}", decoder::steps_table_markdown(&rows));
@@ -96,7 +101,7 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             return Err(Error::invalid(
                 "only",
                 format!(
-                    "`all`, `lut`, `train`, `encoder-step`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
+                    "`all`, `lut`, `train`, `encoder-step`, `encoder-ops`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
                 ),
             ));
         }

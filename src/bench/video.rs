@@ -265,6 +265,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         modulation,
         bits: 8,
         npy: false,
+        no_png: false,
         encode: false,
         path: RenderPath::Auto,
         table_size: 128,

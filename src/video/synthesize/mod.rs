@@ -165,18 +165,13 @@ pub fn synthesize(
     let staged = StagedDir::new(&job.out, force)?;
     let root = staged.path().to_path_buf();
     let frames_dir = root.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+    if !job.no_png {
+        std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+    }
     let bar = crate::progress::bar(frames as u64, "synthesize", progress);
     let n = plan.side();
-    let (values, every_frame_skin) = write_frames(
-        &plan,
-        lookup.as_ref(),
-        frames,
-        job.bits,
-        job.npy,
-        &frames_dir,
-        &bar,
-    )?;
+    let (values, every_frame_skin) =
+        write_frames(&plan, lookup.as_ref(), frames, job, &frames_dir, &bar)?;
     bar.finish_and_clear();
     if job.npy {
         write_npy(&root, values, frames, n)?;
@@ -210,9 +205,9 @@ pub fn synthesize(
             "exposure_gain": plan.exposure_gain,
             "table_size": table.as_ref().map(|t| t.size),
             "table_spot_check_max_abs_err_linear": table_err,
-            "outputs": { "frames": "frames/frame_NNNNN.png, sRGB-encoded", "ppg.csv": "ground truth at the video rate: the PPG and the blood scale applied to frame k",
+            "outputs": { "frames": if job.no_png { "not written (--no-png): the frames are in video.npy" } else { "frames/frame_NNNNN.png, sRGB-encoded" }, "ppg.csv": "ground truth at the video rate: the PPG and the blood scale applied to frame k",
                          "mask.png": if scene.render.is_some() { "pixels that are skin in every frame" } else { "skin pixels that stay inside the face under the scene's motion" },
-                         "masks": if scene.render.is_some() { "masks/mask_NNNNN.png: each frame's skin (rasterised, eyes and mouth excluded, facing the camera)" } else { "not written (no [render])" },
+                         "masks": if scene.render.is_some() && !job.no_png { "masks/mask_NNNNN.png: each frame's skin (rasterised, eyes and mouth excluded, facing the camera)" } else { "not written (no [render])" },
                          "poses.csv": if scene.render.is_some() { "the head pose of every frame (degrees, cm)" } else { "not written (no [render])" },
                          "photo": if start.is_some() { "photo/: the unwrap (albedo.png, mask.png, shading.png, unwrap.json) and its decomposition (ID_fmel/fblood .npy and .png, ID_recon.png, ID_params.json)" } else { "not written (no --photo)" },
                          "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },

@@ -55,22 +55,23 @@ pub fn masks_dir(frames_dir: &Path) -> PathBuf {
     frames_dir.with_file_name("masks")
 }
 
-/// Render the `frames` frames of `plan` on up to 8 threads into `frames_dir`
-/// (frame_NNNNN.png; a rendered face's masks into `masks/mask_NNNNN.png`); with `keep`, also
+/// Render the `frames` frames of `plan` on up to 8 threads; unless `job.no_png`, into `frames_dir`
+/// (frame_NNNNN.png, `job.bits` deep; a rendered face's masks into `masks/mask_NNNNN.png`);
+/// with `job.npy`, also
 /// return their values in order, [T·H·W·3]; and the pixels that are skin in every frame
 /// (rendered faces only).
 pub fn write_frames(
     plan: &Plan,
     lookup: &Lookup,
     frames: usize,
-    bits: u8,
-    keep: bool,
+    job: &crate::video::synthesize::plan::Job,
     frames_dir: &Path,
     bar: &indicatif::ProgressBar,
 ) -> Result<(Vec<f32>, Option<Vec<bool>>)> {
+    let (bits, keep, png) = (job.bits, job.npy, !job.no_png);
     let n = plan.side();
     let masks = masks_dir(frames_dir);
-    if plan.face.is_some() {
+    if plan.face.is_some() && png {
         std::fs::create_dir_all(&masks).map_err(|e| Error::io(&masks, e))?;
     }
     let masks = &masks;
@@ -90,13 +91,17 @@ pub fn write_frames(
                     let (mut kept, mut every): Kept = (Vec::new(), None);
                     for k in (w..frames).step_by(threads) {
                         let (f, mask) = plan.frame(k, lookup);
-                        let path = frames_dir.join(format!("frame_{k:05}.png"));
-                        std::fs::write(&path, encode_frame(&f, n, bits)?)
-                            .map_err(|e| Error::io(&path, e))?;
-                        if let Some(m) = mask {
-                            let path = masks.join(format!("mask_{k:05}.png"));
-                            std::fs::write(&path, mask_png(&m, n)?)
+                        if png {
+                            let path = frames_dir.join(format!("frame_{k:05}.png"));
+                            std::fs::write(&path, encode_frame(&f, n, bits)?)
                                 .map_err(|e| Error::io(&path, e))?;
+                        }
+                        if let Some(m) = mask {
+                            if png {
+                                let path = masks.join(format!("mask_{k:05}.png"));
+                                std::fs::write(&path, mask_png(&m, n)?)
+                                    .map_err(|e| Error::io(&path, e))?;
+                            }
                             every = Some(and_masks(every, m));
                         }
                         if keep {

@@ -109,6 +109,9 @@ pub struct Job {
     pub bits: u8,
     #[serde(default)]
     pub npy: bool,
+    /// Write no frame PNGs (nor per-frame masks): the frames only in `video.npy`.
+    #[serde(default)]
+    pub no_png: bool,
     /// Also write `video.mkv` (lossless FFV1, through ffmpeg).
     #[serde(default)]
     pub encode: bool,

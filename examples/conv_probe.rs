@@ -1,0 +1,82 @@
+//! The minimal reproduction of burn flex's 3×3 convolution cost (README: "Where the time
+//! goes"): forward and backward of one `Conv2d` (same padding, batch 16) at shapes of the
+//! default and paper-size U-Net, as GFLOP/s, beside the same convolution written as nine
+//! shifted slices and one matmul (burn tensor ops only), checked equal to burn's.
+//!
+//!     cargo run --release --example conv_probe        # RAYON_NUM_THREADS=1 for one core
+
+use std::time::Instant;
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2dConfig;
+use burn::tensor::ops::PadMode;
+use burn::tensor::{Device, Distribution, Tensor};
+
+/// 3×3 convolution (no bias, zero padding 1) as nine shifted slices stacked and one matmul.
+fn shifted_matmul(x: Tensor<4>, w: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, wd] = x.dims();
+    let o = w.dims()[0];
+    let xp = x.pad((1, 1, 1, 1), PadMode::Constant(0.0));
+    let cols: Vec<Tensor<4>> = (0..9)
+        .map(|k| {
+            let (dy, dx) = (k / 3, k % 3);
+            xp.clone().slice([0..b, 0..c, dy..dy + h, dx..dx + wd])
+        })
+        .collect();
+    let col = Tensor::stack::<5>(cols, 1).reshape([b, 9 * c, h * wd]);
+    let wm = w.permute([0, 2, 3, 1]).reshape([1, o, 9 * c]);
+    wm.matmul(col).reshape([b, o, h, wd])
+}
+
+/// Median (forward, backward) ms of `f` over 4 runs after a warm-up.
+fn time(f: impl Fn() -> Tensor<1>) -> (f64, f64) {
+    let mut runs: Vec<(f64, f64)> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            let y = f();
+            let _: f32 = y.clone().into_scalar();
+            let fwd = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            drop(y.backward());
+            (fwd, t.elapsed().as_secs_f64() * 1e3)
+        })
+        .skip(1)
+        .collect();
+    runs.sort_by(|a, b| (a.0 + a.1).total_cmp(&(b.0 + b.1)));
+    runs[runs.len() / 2]
+}
+
+fn main() {
+    let device = Device::flex().autodiff();
+    println!(
+        "| in → out @ size | GFLOP fwd | burn Conv2d fwd / bwd ms | GFLOP/s fwd | shifted slices + matmul fwd / bwd ms | max diff |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (i, o, s) in [
+        (16, 16, 64),
+        (48, 16, 64),
+        (96, 32, 32),
+        (64, 64, 16),
+        (128, 128, 16),
+        (512, 512, 4),
+    ] {
+        let conv = Conv2dConfig::new([i, o], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .with_bias(false)
+            .init(&device);
+        let x = Tensor::<4>::random([16, i, s, s], Distribution::Uniform(-1.0, 1.0), &device)
+            .require_grad();
+        let w = conv.weight.val();
+        let diff: f32 = (conv.forward(x.clone()) - shifted_matmul(x.clone(), w.clone()))
+            .abs()
+            .max()
+            .into_scalar();
+        let gflop = 2.0 * 16.0 * (s * s * i * o * 9) as f64 / 1e9;
+        let (cf, cb) = time(|| conv.forward(x.clone()).sum());
+        let (sf, sb) = time(|| shifted_matmul(x.clone(), w.clone()).sum());
+        println!(
+            "| {i} → {o} @ {s}² | {gflop:.3} | {cf:.1} / {cb:.1} | {:.1} | {sf:.1} / {sb:.1} | {diff:.1e} |",
+            gflop / cf * 1e3
+        );
+    }
+}
