@@ -165,6 +165,38 @@ pub fn face_speed(frames: usize) -> Result<String> {
     let report =
         crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
     let whole = t0.elapsed().as_secs_f64();
+    // The whole command again, rendered face and flat UV map (`configs/video_webcam.toml`:
+    // the same effects, no [render]), with and without PNG frames.
+    let mut whole_rows = String::from(
+        "| video | PNG frames | frames | whole `synthesize` (s, both cores) | frames/s |\n|---|---|---|---|---|\n",
+    );
+    for (video, scene) in [
+        ("face (video_face.toml)", "configs/video_face.toml"),
+        (
+            "flat UV map (video_webcam.toml)",
+            "configs/video_webcam.toml",
+        ),
+    ] {
+        for png in [true, false] {
+            let mut j = job.clone();
+            j.scene = Some(manifest_dir().join(scene));
+            j.no_png = !png;
+            let t0 = Instant::now();
+            let r = crate::video::synthesize::synthesize(
+                &j,
+                true,
+                crate::backend::Backend::Flex,
+                false,
+            )?;
+            let took = t0.elapsed().as_secs_f64();
+            whole_rows += &format!(
+                "| {video} | {} | {} | {took:.2} | {:.0} |\n",
+                if png { "yes" } else { "no" },
+                r.frames,
+                r.frames as f64 / took
+            );
+        }
+    }
     // The stages alone, on one core.
     let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
     let spec = scene
@@ -219,7 +251,7 @@ pub fn face_speed(frames: usize) -> Result<String> {
     std::hint::black_box(sink);
     let _ = std::fs::remove_dir_all(&root);
     Ok(format!(
-        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | exposure + noise + sRGB + 8 bit (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {encode_ms:.3} | {png_ms:.3} |\n",
+        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | exposure + noise + sRGB + 8 bit (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {encode_ms:.3} | {png_ms:.3} |\n\n{whole_rows}",
         report.frames,
         report.size,
         report.frames as f64 / whole,

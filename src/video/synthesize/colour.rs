@@ -37,6 +37,22 @@ impl Spectral {
     }
 }
 
+/// x^(1/3) for x ≥ 0 to within 4 ulp of `f64::cbrt`, about twice as fast (perf: `cbrt` was
+/// 17 % of a flat 128 px video): the reciprocal cube root from a bit-pattern first guess
+/// (within 3.1 %) and four division-free Newton steps, r ← r·(4 − x·r³)/3, then x·r². Zero,
+/// subnormal and non-finite inputs go to `f64::cbrt`.
+#[inline]
+pub fn cube_root(x: f64) -> f64 {
+    if !(1e-290..1e290).contains(&x) {
+        return x.cbrt();
+    }
+    let mut r = f64::from_bits(0x553f_09fc_49d9_b000 - x.to_bits() / 3);
+    for _ in 0..4 {
+        r *= (4.0 - x * r * r * r) / 3.0;
+    }
+    x * r * r
+}
+
 /// RGB over (fmel, fblood) on cube-root axes spanning [lo, hi] of each.
 pub struct RgbTable {
     pub size: usize,
@@ -86,7 +102,7 @@ impl RgbTable {
     pub fn rgb(&self, fmel: f64, fblood: f64) -> [f64; 3] {
         let n = self.size;
         let pos = |f: f64, (a, b): (f64, f64)| {
-            ((f.max(0.0).cbrt() - a) / (b - a) * (n - 1) as f64).clamp(0.0, (n - 1) as f64)
+            ((cube_root(f.max(0.0)) - a) / (b - a) * (n - 1) as f64).clamp(0.0, (n - 1) as f64)
         };
         let (px, py) = (pos(fmel, self.u_mel), pos(fblood, self.u_blood));
         let (x0, y0) = ((px as usize).min(n - 2), (py as usize).min(n - 2));
@@ -116,4 +132,25 @@ pub fn map_ranges(source: &Source, scale: &[f64]) -> ((f64, f64), (f64, f64)) {
         b = (b.0.min(source.fblood[k]), b.1.max(source.fblood[k]));
     }
     (m, (b.0 * slo.min(1.0), b.1 * shi.max(1.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cube_root;
+
+    #[test]
+    fn cube_root_is_cbrt_to_four_ulp() {
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            // log-spaced from 1e-12 to 1e6, and the edges
+            let x = 10f64.powf(-12.0 + 18.0 * i as f64 / 199_999.0);
+            let (a, b) = (cube_root(x), x.cbrt());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst <= 8.9e-16, "worst relative error {worst:e}");
+        for x in [0.0, 1e-300, 1e-310, f64::INFINITY, 1e300] {
+            assert_eq!(cube_root(x), x.cbrt(), "{x:e}");
+        }
+        assert!(cube_root(f64::NAN).is_nan());
+    }
 }
