@@ -10,8 +10,16 @@ The step is encoder-only (the physics decoder is not reimplemented here): loss =
 mean(maps^2) + mean(light^2) + mean(camera^2), Adam lr 1e-3, batch 16, 64x64 inputs, the same
 loss as `biofacenet bench --only encoder-step`. Prints the median step time per model size.
 
-    pip install torch
-    python3 scripts/torch_reference.py [--threads 2] [--steps 6]
+    pip install torch safetensors numpy
+    python3 scripts/torch_reference.py [--threads 2] [--steps 6]     # ms per step
+    python3 scripts/torch_reference.py --ops                          # bench --only encoder-ops's table
+    python3 scripts/torch_reference.py --profile                      # torch.profiler, top operations
+    python3 scripts/torch_reference.py --load runs/NAME/model.safetensors --reference DIR
+
+`--load` builds the PyTorch twin of an exported encoder from the export's config (U-Net, heads,
+per-pixel branch with FiLM, linear or log input), loads it with strict names, runs it in
+inference mode on DIR/input.npy and compares with the burn encoder's outputs there
+(`cargo run --release --example encoder_reference -- RUN IMAGE DIR`); exit status 1 over 1e-4.
 """
 import argparse
 import statistics
