@@ -1,15 +1,18 @@
 //! The minimal reproduction of burn flex's 3×3 convolution cost (README: "Where the time
 //! goes"): forward and backward of one `Conv2d` (same padding, batch 16) at shapes of the
 //! default and paper-size U-Net, as GFLOP/s, beside the same convolution written as nine
-//! shifted slices and one matmul (burn tensor ops only), checked equal to burn's.
+//! shifted slices and one matmul (burn tensor ops only), checked equal to burn's; then the
+//! default model's two up blocks' upsampling as it is (bilinear ×2, concatenate, 3×3 conv)
+//! against a 2×2 stride-2 transposed convolution to the skip's channels (the original U-Net's).
 //!
 //!     cargo run --release --example conv_probe        # RAYON_NUM_THREADS=1 for one core
 
 use std::time::Instant;
 
 use burn::nn::PaddingConfig2d;
-use burn::nn::conv::Conv2dConfig;
-use burn::tensor::ops::PadMode;
+use burn::nn::conv::{Conv2dConfig, ConvTranspose2dConfig};
+use burn::tensor::module::interpolate;
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions, PadMode};
 use burn::tensor::{Device, Distribution, Tensor};
 
 /// 3×3 convolution (no bias, zero padding 1) as nine shifted slices stacked and one matmul.
@@ -77,6 +80,47 @@ fn main() {
         println!(
             "| {i} → {o} @ {s}² | {gflop:.3} | {cf:.1} / {cb:.1} | {:.1} | {sf:.1} / {sb:.1} | {diff:.1e} |",
             gflop / cf * 1e3
+        );
+    }
+    println!();
+    println!(
+        "| up block (default model) | bilinear + cat + conv fwd / bwd ms | transposed conv + cat + conv fwd / bwd ms |"
+    );
+    println!("|---|---|---|");
+    for (hi, lo, s) in [(64, 32, 16), (32, 16, 32)] {
+        let x = Tensor::<4>::random([16, hi, s, s], Distribution::Uniform(-1.0, 1.0), &device)
+            .require_grad();
+        let skip = Tensor::<4>::random(
+            [16, lo, 2 * s, 2 * s],
+            Distribution::Uniform(-1.0, 1.0),
+            &device,
+        )
+        .require_grad();
+        let conv = |i: usize| {
+            Conv2dConfig::new([i, lo], [3, 3])
+                .with_padding(PaddingConfig2d::Same)
+                .init(&device)
+        };
+        let (conv_a, conv_b) = (conv(hi + lo), conv(2 * lo));
+        let up_t = ConvTranspose2dConfig::new([hi, lo], [2, 2])
+            .with_stride([2, 2])
+            .init(&device);
+        let (af, ab) = time(|| {
+            let up = interpolate(
+                x.clone(),
+                InterpolateOptions::new(InterpolateMode::Bilinear)
+                    .with_align_corners(false)
+                    .with_output_size([2 * s, 2 * s]),
+            );
+            conv_a.forward(Tensor::cat(vec![up, skip.clone()], 1)).sum()
+        });
+        let (bf, bb) = time(|| {
+            let up = up_t.forward(x.clone());
+            conv_b.forward(Tensor::cat(vec![up, skip.clone()], 1)).sum()
+        });
+        println!(
+            "| {hi} @ {s}² → {lo} @ {}² | {af:.1} / {ab:.1} | {bf:.1} / {bb:.1} |",
+            2 * s
         );
     }
 }

@@ -76,11 +76,16 @@ class PixelBranch(nn.Module):
 
 class UNet(nn.Module):
     def __init__(self, filters, head_hidden, maps=2, light=True, camera=True, pixel_hidden=0,
-                 log_input=False):
+                 log_input=False, upsample="bilinear"):
         super().__init__()
         f = filters
+        t = upsample == "transposed"
         self.down = nn.ModuleList(DoubleConv(3 if l == 0 else f[l - 1], f[l]) for l in range(len(f)))
-        self.up = nn.ModuleList(DoubleConv(f[l + 1] + f[l], f[l]) for l in reversed(range(len(f) - 1)))
+        self.up = nn.ModuleList(DoubleConv((2 * f[l]) if t else (f[l + 1] + f[l]), f[l])
+                                for l in reversed(range(len(f) - 1)))
+        # model.upsample = "transposed": 2x2 stride-2 transposed convolutions to the skip's channels.
+        self.upsample = nn.ModuleList(nn.ConvTranspose2d(f[l + 1], f[l], 2, stride=2)
+                                      for l in reversed(range(len(f) - 1))) if t else None
         self.out = nn.Conv2d(f[0], maps, 1)
         self.light = Head(f[-1], head_hidden, 15) if light else None
         self.camera = Head(f[-1], head_hidden, 2) if camera else None
@@ -99,9 +104,12 @@ class UNet(nn.Module):
             skips.append(h)
         skips.pop()
         pooled = h.mean(dim=(2, 3))
-        for block in self.up:
+        for i, block in enumerate(self.up):
             skip = skips.pop()
-            h = F.interpolate(h, size=skip.shape[2:], mode="bilinear", align_corners=False)
+            if self.upsample is not None:
+                h = self.upsample[i](h)
+            else:
+                h = F.interpolate(h, size=skip.shape[2:], mode="bilinear", align_corners=False)
             h = block(torch.cat([h, skip], 1))
         maps = self.out(h)
         light = self.light(pooled) if self.light is not None else None
@@ -132,7 +140,8 @@ def load(path, reference):
     model = UNet(m["filters"], m["head_hidden"],
                  maps=4 if cfg["scene"].get("kind") == "photo" else 2,
                  light="light.fc1.weight" in state, camera="camera.fc1.weight" in state,
-                 pixel_hidden=m.get("pixel_hidden", 0), log_input=m.get("input") == "log")
+                 pixel_hidden=m.get("pixel_hidden", 0), log_input=m.get("input") == "log",
+                 upsample=m.get("upsample", "bilinear"))
     missing, unexpected = model.load_state_dict(state, strict=False)
     # BatchNorm's num_batches_tracked is PyTorch's own counter, not in the export.
     missing = [k for k in missing if not k.endswith("num_batches_tracked")]
@@ -157,12 +166,14 @@ def load(path, reference):
 
 
 BATCH, SIZE = 16, 64
-MODELS = [("default", [16, 32, 64], 64), ("paper", [32, 64, 128, 256, 512], 256)]
+MODELS = [("default", [16, 32, 64], 64, "bilinear"), ("default, transposed up", [16, 32, 64], 64, "transposed"),
+          ("paper", [32, 64, 128, 256, 512], 256, "bilinear")]
 
 
-def ops_of(filters, hidden):
+def ops_of(filters, hidden, upsample="bilinear"):
     """The U-Net's operations in forward order, with their shapes (src/bench/ops.rs::ops_of)."""
     f, ops, size = filters, [], SIZE
+    t = upsample == "transposed"
 
     def double(i, o, s):
         for a, b in [(i, o), (o, o)]:
@@ -175,10 +186,11 @@ def ops_of(filters, hidden):
         double(3 if l == 0 else f[l - 1], f[l], size)
     ops.append(("mean pool + FC heads", f[-1], size, hidden))
     for l in reversed(range(len(f) - 1)):
-        ops.append(("bilinear upsample ×2", f[l + 1], size))
+        up = f[l] if t else f[l + 1]
+        ops.append(("transposed conv 2×2 ×2", f[l + 1], f[l], size) if t else ("bilinear upsample ×2", f[l + 1], size))
         size *= 2
-        ops.append(("concatenate", f[l + 1], f[l], size))
-        double(f[l + 1] + f[l], f[l], size)
+        ops.append(("concatenate", up, f[l], size))
+        double(up + f[l], f[l], size)
     ops.append(("conv 1×1", f[0], 2, size))
     return ops
 
@@ -204,6 +216,10 @@ def op_runner(op):
     if kind == "bilinear upsample ×2":
         x, s = inp(op[1], op[2]), op[2]
         return lambda: F.interpolate(x, size=(2 * s, 2 * s), mode="bilinear", align_corners=False).sum()
+    if kind == "transposed conv 2×2 ×2":
+        _, i, o, s = op
+        m, x = nn.ConvTranspose2d(i, o, 2, stride=2), inp(i, s)
+        return lambda: m(x).sum()
     if kind == "concatenate":
         a, b = inp(op[1], op[3]), inp(op[2], op[3])
         return lambda: torch.cat([a, b], 1).sum()
@@ -240,12 +256,12 @@ def ops_table(reps):
     """The same table as `biofacenet bench --only encoder-ops`, in PyTorch."""
     print("| model | operation | uses | forward ms | backward ms |\n|---|---|---|---|---|")
     x = torch.rand(BATCH, 3, SIZE, SIZE)
-    for name, filters, hidden in MODELS:
-        f, b, o = step_phases(UNet(filters, hidden), x, reps)
+    for name, filters, hidden, up in MODELS:
+        f, b, o = step_phases(UNet(filters, hidden, upsample=up), x, reps)
         print(f"| {name} | step: forward | 1 | {f:.1f} | 0.0 |")
         print(f"| {name} | step: backward | 1 | 0.0 | {b:.1f} |")
         print(f"| {name} | step: optimiser | 1 | {o:.1f} | 0.0 |")
-        ops = ops_of(filters, hidden)
+        ops = ops_of(filters, hidden, up)
         kinds = list(dict.fromkeys(op[0] for op in ops))
         for kind in kinds:
             fwd = bwd = 0.0
@@ -272,8 +288,8 @@ def profile(steps):
     """torch.profiler's self CPU time per aten operation over `steps` encoder steps."""
     from torch.profiler import ProfilerActivity, profile as prof
     x = torch.rand(BATCH, 3, SIZE, SIZE)
-    for name, filters, hidden in MODELS:
-        model = UNet(filters, hidden)
+    for name, filters, hidden, up in MODELS:
+        model = UNet(filters, hidden, upsample=up)
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
         step_phases(model, x, 1)  # warm-up
         with prof(activities=[ProfilerActivity.CPU]) as p:
@@ -309,8 +325,8 @@ def main():
     if args.profile:
         return profile(args.steps)
     x = torch.rand(BATCH, 3, SIZE, SIZE)
-    for name, filters, hidden in MODELS:
-        model = UNet(filters, hidden)
+    for name, filters, hidden, up in MODELS:
+        model = UNet(filters, hidden, upsample=up)
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
         times = []
         for _ in range(args.steps + 1):

@@ -6,7 +6,7 @@
 use biofacenet::decoder::{Decoder, DecoderInput, to_vec};
 use biofacenet::learn::config::OptimConfig;
 use biofacenet::learn::loss::loss;
-use biofacenet::learn::model::ModelConfig;
+use biofacenet::learn::model::{ModelConfig, Upsample};
 use biofacenet::scene::{Reflectance, Scene, SceneKind};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -135,10 +135,13 @@ proptest! {
     fn the_whole_model_stays_finite_on_any_image(
         x in prop::collection::vec(pixel(), N * 3 * 16 * 16),
         keep in prop::collection::vec(prop::bool::weighted(0.5), N * 16 * 16),
+        transposed in any::<bool>(),
     ) {
         let d = device();
         let scene = Scene::default();
-        let model = ModelConfig { filters: vec![4, 8], head_hidden: 8, ..ModelConfig::default() }.init(&scene, &d);
+        // Both upsampling modes (`model.upsample`).
+        let upsample = if transposed { Upsample::Transposed } else { Upsample::Bilinear };
+        let model = ModelConfig { filters: vec![4, 8], head_hidden: 8, upsample, ..ModelConfig::default() }.init(&scene, &d);
         let dec = Decoder::new(&scene, &d).unwrap();
         let x = t4(&x, [N, 3, 16, 16], &d).clamp(0.0, 1.0);
         let mask = t4(&keep.iter().map(|&k| if k { 1.0 } else { 0.0 }).collect::<Vec<_>>(), [N, 1, 16, 16], &d);

@@ -151,15 +151,10 @@ fn timed_steps<S>(
     use burn::module::Module;
     use burn::optim::{AdamConfig, GradientsParams};
 
-    use crate::learn::model::ModelConfig;
-
     let steps = if quick { 3 } else { 6 };
     let scene = Scene::default();
     let mut rows = Vec::new();
-    for (name, cfg) in [
-        ("default", ModelConfig::default()),
-        ("paper", ModelConfig::paper()),
-    ] {
+    for (name, cfg) in crate::bench::ops::models() {
         let device = backend.autodiff_device()?;
         device.seed(1);
         let mut model = cfg.init(&scene, &device);

@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::nn::conv::Conv2dConfig;
+use burn::nn::conv::{Conv2dConfig, ConvTranspose2dConfig};
 use burn::nn::pool::MaxPool2dConfig;
 use burn::nn::{BatchNormConfig, LinearConfig, PaddingConfig2d};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -19,11 +19,27 @@ use super::decoder::median;
 use crate::backend::Backend;
 use crate::decoder::to_vec;
 use crate::error::Result;
-use crate::learn::model::ModelConfig;
+use crate::learn::model::{ModelConfig, Upsample};
 use crate::scene::Scene;
 
 const BATCH: usize = 16;
 const SIZE: usize = 64;
+
+/// The encoders the step benchmarks time: the default, the default with transposed-convolution
+/// upsampling, and the paper's size.
+pub fn models() -> [(&'static str, ModelConfig); 3] {
+    [
+        ("default", ModelConfig::default()),
+        (
+            "default, transposed up",
+            ModelConfig {
+                upsample: Upsample::Transposed,
+                ..ModelConfig::default()
+            },
+        ),
+        ("paper", ModelConfig::paper()),
+    ]
+}
 
 /// One kind of operation, summed over every place the model uses it.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -51,6 +67,8 @@ enum Op {
     Pool(usize, usize),
     /// Bilinear ×2 upsampling of (channels, size).
     Up(usize, usize),
+    /// 2×2 stride-2 transposed convolution: (in, out, size).
+    UpT(usize, usize, usize),
     /// Concatenation of (channels a, channels b, size) along channels.
     Cat(usize, usize, usize),
     /// Global mean pool and the two heads: (bottleneck channels, size, hidden).
@@ -66,6 +84,7 @@ impl Op {
             Op::Relu(..) => "ReLU",
             Op::Pool(..) => "max pool 2×2",
             Op::Up(..) => "bilinear upsample ×2",
+            Op::UpT(..) => "transposed conv 2×2 ×2",
             Op::Cat(..) => "concatenate",
             Op::Heads(..) => "mean pool + FC heads",
         }
@@ -92,11 +111,17 @@ fn ops_of(cfg: &ModelConfig) -> Vec<Op> {
         double(&mut ops, if l == 0 { 3 } else { f[l - 1] }, f[l], size);
     }
     ops.push(Op::Heads(f[f.len() - 1], size, cfg.head_hidden));
+    let transposed = cfg.upsample == Upsample::Transposed;
     for l in (0..f.len() - 1).rev() {
-        ops.push(Op::Up(f[l + 1], size));
+        let up = if transposed { f[l] } else { f[l + 1] };
+        ops.push(if transposed {
+            Op::UpT(f[l + 1], f[l], size)
+        } else {
+            Op::Up(f[l + 1], size)
+        });
         size *= 2;
-        ops.push(Op::Cat(f[l + 1], f[l], size));
-        double(&mut ops, f[l + 1] + f[l], f[l], size);
+        ops.push(Op::Cat(up, f[l], size));
+        double(&mut ops, up + f[l], f[l], size);
     }
     ops.push(Op::Conv1(f[0], 2, size));
     ops
@@ -144,6 +169,13 @@ fn time_op(op: &Op, device: &Device) -> (f64, f64) {
                 )
                 .sum()
             })
+        }
+        Op::UpT(i, o, s) => {
+            let m = ConvTranspose2dConfig::new([i, o], [2, 2])
+                .with_stride([2, 2])
+                .init(device);
+            let x = input(i, s, device);
+            Box::new(move || m.forward(x.clone()).sum())
         }
         Op::Cat(a, b, s) => {
             let (xa, xb) = (input(a, s, device), input(b, s, device));
@@ -214,10 +246,7 @@ pub fn encoder_ops(backend: Backend, quick: bool) -> Result<Vec<OpRow>> {
     let device = backend.autodiff_device()?;
     device.seed(1);
     let mut rows = Vec::new();
-    for (name, cfg) in [
-        ("default", ModelConfig::default()),
-        ("paper", ModelConfig::paper()),
-    ] {
+    for (name, cfg) in models() {
         let [f, b, o] = step_phases(&cfg, &device, reps);
         for (phase, ms, back) in [
             ("step: forward", f, 0.0),

@@ -454,7 +454,64 @@ impl Scores {
     }
 }
 
-/// Evaluate `model` on `indices` of `data` (inference mode, plain device).
+/// One batch's decoded values, losses and truth decode, before they are scored.
+struct ChunkOut {
+    loss: f64,
+    appearance: f64,
+    values: BatchValues,
+    truth: Option<(Vec<f32>, Vec<bool>)>,
+}
+
+/// Encode, refine and decode one batch.
+fn evaluate_chunk(
+    model: &UNet,
+    decoder: &Decoder,
+    cfg: &OptimConfig,
+    data: &Dataset,
+    chunk: &[usize],
+    device: &Device,
+    refine_steps: Steps,
+) -> Result<ChunkOut> {
+    let (x, mask) = data.batch(chunk, device);
+    let enc = model.forward(x.clone());
+    let (input, dec) = refine_all(
+        decoder,
+        decoder.accept(enc.decoder_input()),
+        x.clone(),
+        mask.clone(),
+        refine_steps,
+    )?;
+    let mut l = loss(cfg, &dec, x.clone(), mask.clone());
+    let truth = (cfg.w_truth > 0.0)
+        .then(|| data.truth_batch(chunk, device))
+        .flatten();
+    if let Some(t) = truth {
+        let term = truth_term(&input, t, mask.clone());
+        l.total = l.total + term.mul_scalar(cfg.w_truth);
+    }
+    let values = BatchValues {
+        pred: to_vec(dec.linear_srgb),
+        xs: to_vec(x),
+        pm: to_vec(dec.fmel),
+        pb: to_vec(dec.fblood),
+        cct: dec.cct.map(to_vec),
+        b: dec.b.map(to_vec),
+    };
+    let truth = match truth_input(decoder, data, chunk, device) {
+        Some((t, has)) => Some((to_vec(decoder.forward(t)?.linear_srgb), has)),
+        None => None,
+    };
+    Ok(ChunkOut {
+        loss: to_vec(l.total)[0] as f64 * chunk.len() as f64,
+        appearance: to_vec(l.appearance)[0] as f64 * chunk.len() as f64,
+        values,
+        truth,
+    })
+}
+
+/// Evaluate `model` on `indices` of `data` (inference mode, plain device). Batches are
+/// encoded, refined and decoded on every core (rayon), then scored in order: the metrics do
+/// not depend on the threads.
 pub fn evaluate(
     model: &UNet,
     decoder: &Decoder,
@@ -464,43 +521,23 @@ pub fn evaluate(
     device: &Device,
     refine_steps: Steps,
 ) -> Result<Metrics> {
+    use rayon::prelude::*;
     let model = model.valid();
+    let chunks: Vec<&[usize]> = indices.chunks(cfg.batch_size.max(1)).collect();
+    let outs = chunks
+        .par_iter()
+        .map(|chunk| evaluate_chunk(&model, decoder, cfg, data, chunk, device, refine_steps))
+        .collect::<Result<Vec<ChunkOut>>>()?;
     let mut s = Scores::new();
-    for chunk in indices.chunks(cfg.batch_size.max(1)) {
-        let (x, mask) = data.batch(chunk, device);
-        let enc = model.forward(x.clone());
-        let (input, dec) = refine_all(
-            decoder,
-            decoder.accept(enc.decoder_input()),
-            x.clone(),
-            mask.clone(),
-            refine_steps,
-        )?;
-        let mut l = loss(cfg, &dec, x.clone(), mask.clone());
-        let truth = (cfg.w_truth > 0.0)
-            .then(|| data.truth_batch(chunk, device))
-            .flatten();
-        if let Some(t) = truth {
-            let term = truth_term(&input, t, mask.clone());
-            l.total = l.total + term.mul_scalar(cfg.w_truth);
-        }
-        s.loss_sum += to_vec(l.total)[0] as f64 * chunk.len() as f64;
-        s.app_sum += to_vec(l.appearance)[0] as f64 * chunk.len() as f64;
-        let v = BatchValues {
-            pred: to_vec(dec.linear_srgb),
-            xs: to_vec(x),
-            pm: to_vec(dec.fmel),
-            pb: to_vec(dec.fblood),
-            cct: dec.cct.map(to_vec),
-            b: dec.b.map(to_vec),
-        };
+    for (chunk, out) in chunks.iter().zip(outs) {
+        s.loss_sum += out.loss;
+        s.app_sum += out.appearance;
         let items: Vec<&Item> = chunk.iter().map(|&i| &data.items[i]).collect();
-        if let Some((truth, has)) = truth_input(decoder, data, chunk, device) {
-            let t_rgb = to_vec(decoder.forward(truth)?.linear_srgb);
-            s.add_truth_decode(&v, &t_rgb, &items, &has);
+        if let Some((t_rgb, has)) = &out.truth {
+            s.add_truth_decode(&out.values, t_rgb, &items, has);
         }
         for (j, item) in items.iter().enumerate() {
-            s.add_image(&v, j, item);
+            s.add_image(&out.values, j, item);
         }
     }
     Ok(s.finish(indices.len()))

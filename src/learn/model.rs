@@ -5,7 +5,7 @@
 //! softmax light weights, T = 4000 + 21000·σ(z), b = 6·σ(z) - 3).
 
 use burn::module::Module;
-use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
@@ -47,6 +47,18 @@ pub struct ModelConfig {
     /// U-Net's fmel and fblood logits: the U-Net adds spatial context to a per-pixel inverse
     /// of the decoder (taught first on random pixels: `OptimConfig::pixel_steps`).
     pub pixel_hidden: usize,
+    /// How each up block doubles the resolution: `bilinear` (the paper's; then concatenated
+    /// with the skip) or `transposed` (a learned 2×2 stride-2 transposed convolution to the
+    /// skip's channels, as the original U-Net; its 3×3 convolutions see fewer channels).
+    pub upsample: Upsample,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Upsample {
+    #[default]
+    Bilinear,
+    Transposed,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -67,6 +79,7 @@ impl Default for ModelConfig {
             refine_scene_steps: 0,
             search: Default::default(),
             pixel_hidden: 0,
+            upsample: Upsample::Bilinear,
         }
     }
 }
@@ -81,6 +94,7 @@ impl ModelConfig {
             refine_scene_steps: 0,
             search: Default::default(),
             pixel_hidden: 0,
+            upsample: Upsample::Bilinear,
         }
     }
 
@@ -115,10 +129,32 @@ impl ModelConfig {
         let down: Vec<DoubleConv> = (0..f.len())
             .map(|l| conv(if l == 0 { 3 } else { f[l - 1] }, f[l]))
             .collect();
+        let transposed = self.upsample == Upsample::Transposed;
         let up: Vec<DoubleConv> = (0..f.len() - 1)
             .rev()
-            .map(|l| conv(f[l + 1] + f[l], f[l]))
+            .map(|l| {
+                conv(
+                    if transposed {
+                        2 * f[l]
+                    } else {
+                        f[l + 1] + f[l]
+                    },
+                    f[l],
+                )
+            })
             .collect();
+        let upsample: Vec<ConvTranspose2d> = if transposed {
+            (0..f.len() - 1)
+                .rev()
+                .map(|l| {
+                    ConvTranspose2dConfig::new([f[l + 1], f[l]], [2, 2])
+                        .with_stride([2, 2])
+                        .init(device)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let bottleneck = *f.last().expect("validated");
         let cond = usize::from(scene.light.mode == Mode::Predicted) * N_LIGHT_PARAMS
             + usize::from(scene.camera.mode == Mode::Predicted) * N_CAMERA_PARAMS;
@@ -139,6 +175,7 @@ impl ModelConfig {
         UNet {
             down,
             up,
+            upsample,
             pool: MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init(),
             // With a per-pixel branch, the U-Net's logits start at zero: the sum starts at the
             // branch's inverse and the U-Net learns what context adds.
@@ -240,6 +277,8 @@ pub fn condition(light: &Option<Tensor<2>>, camera: &Option<Tensor<2>>) -> Optio
 pub struct UNet {
     down: Vec<DoubleConv>,
     up: Vec<DoubleConv>,
+    /// One transposed convolution per up block (`Upsample::Transposed`); empty: bilinear.
+    upsample: Vec<ConvTranspose2d>,
     pool: MaxPool2d,
     out: Conv2d,
     log_input: bool,
@@ -292,15 +331,18 @@ impl UNet {
         skips.pop();
         let [n, c, _, _] = h.dims();
         let pooled = h.clone().mean_dims(&[2, 3]).reshape([n, c]);
-        for block in &self.up {
+        for (i, block) in self.up.iter().enumerate() {
             let skip = skips.pop().expect("one skip per up block");
             let [_, _, sh, sw] = skip.dims();
-            let upsampled = interpolate(
-                h,
-                InterpolateOptions::new(InterpolateMode::Bilinear)
-                    .with_align_corners(false)
-                    .with_output_size([sh, sw]),
-            );
+            let upsampled = match self.upsample.get(i) {
+                Some(t) => t.forward(h),
+                None => interpolate(
+                    h,
+                    InterpolateOptions::new(InterpolateMode::Bilinear)
+                        .with_align_corners(false)
+                        .with_output_size([sh, sw]),
+                ),
+            };
             h = block.forward(Tensor::cat(vec![upsampled, skip], 1));
         }
         let mut maps = self.out.forward(h);
