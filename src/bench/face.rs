@@ -232,10 +232,16 @@ pub fn face_speed(frames: usize) -> Result<String> {
     whole_plan.face = Some(plan);
     whole_plan.expose(&look);
     let t0 = Instant::now();
+    let mut encoded = Vec::new();
     for k in 0..n {
-        sink += whole_plan.frame(k, &look).0.len();
+        let f = whole_plan.frame(k, &look).0;
+        sink += f.len();
+        if k < 16 {
+            encoded.push(f);
+        }
     }
     let encode_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64 - frame_ms;
+    let compression = png_levels(&encoded, n)?;
     let t0 = Instant::now();
     for k in 0..n {
         let f = &frames_rgb[k % frames_rgb.len()];
@@ -251,11 +257,52 @@ pub fn face_speed(frames: usize) -> Result<String> {
     std::hint::black_box(sink);
     let _ = std::fs::remove_dir_all(&root);
     Ok(format!(
-        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | exposure + noise + sRGB + 8 bit (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {encode_ms:.3} | {png_ms:.3} |\n\n{whole_rows}",
+        "| frames | size | whole `synthesize` (s, both cores) | frames/s | rasterise (ms/frame, 1 core) | rasterise + shade + pulse (ms/frame) | exposure + noise + sRGB + 8 bit (ms/frame) | PNG encode (ms/frame) |\n|---|---|---|---|---|---|---|---|\n| {} | {} | {whole:.2} | {:.0} | {raster_ms:.3} | {frame_ms:.3} | {encode_ms:.3} | {png_ms:.3} |\n\n{whole_rows}\n{compression}",
         report.frames,
         report.size,
         report.frames as f64 / whole,
     ))
+}
+
+/// PNG size against time for the `image` crate's compression levels, on 8-bit webcam frames
+/// (`frames`, cycled `n` times; one core). `Fast` (fdeflate) is the crate's default and what
+/// every PNG here is written with.
+fn png_levels(frames: &[Vec<f32>], n: usize) -> Result<String> {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut md = String::from(
+        "| PNG compression (8-bit 128² webcam frames) | ms / frame | KiB / frame |\n|---|---|---|\n",
+    );
+    let bytes: Vec<Vec<u8>> = frames
+        .iter()
+        .map(|f| f.iter().map(|v| (v * 255.0).round() as u8).collect())
+        .collect();
+    for (name, level) in [
+        ("Fast (default)", CompressionType::Fast),
+        ("Default", CompressionType::Default),
+        ("Best", CompressionType::Best),
+        ("Uncompressed", CompressionType::Uncompressed),
+    ] {
+        let (t0, mut total) = (Instant::now(), 0usize);
+        for k in 0..n {
+            let mut out = Vec::new();
+            PngEncoder::new_with_quality(&mut out, level, FilterType::Adaptive)
+                .write_image(
+                    &bytes[k % bytes.len()],
+                    128,
+                    128,
+                    image::ExtendedColorType::Rgb8,
+                )
+                .map_err(|e| Error::Internal(format!("PNG encoding: {e}")))?;
+            total += out.len();
+        }
+        let ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+        md += &format!(
+            "| {name} | {ms:.3} | {:.1} |\n",
+            total as f64 / n as f64 / 1024.0
+        );
+    }
+    Ok(md)
 }
 
 /// Six skin types (simulated in the mesh layout, seed 2027) × three poses, rendered under
