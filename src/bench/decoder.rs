@@ -227,14 +227,7 @@ pub fn encoder_steps(backend: Backend, quick: bool) -> Result<Vec<StepRow>> {
                 device,
             ))
         },
-        |model, x| {
-            let enc = model.forward(x.clone());
-            let mut l = enc.maps.powi_scalar(2).mean();
-            for h in [enc.light_logits, enc.camera_logits].into_iter().flatten() {
-                l = l + h.powi_scalar(2).mean();
-            }
-            Ok(l)
-        },
+        |model, x| Ok(crate::bench::ops::encoder_loss(model, x.clone())),
     )
 }
 

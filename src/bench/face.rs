@@ -161,15 +161,12 @@ pub fn face_speed(frames: usize) -> Result<String> {
         1,
         frames as f64 / 30.0,
     );
-    let t0 = Instant::now();
-    let report =
-        crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
-    let whole = t0.elapsed().as_secs_f64();
-    // The whole command again, rendered face and flat UV map (`configs/video_webcam.toml`:
-    // the same effects, no [render]), with and without PNG frames.
+    // The whole command, rendered face and flat UV map (`configs/video_webcam.toml`: the same
+    // effects, no [render]), with and without PNG frames; the first is the stage table's clip.
     let mut whole_rows = String::from(
         "| video | PNG frames | frames | whole `synthesize` (s, both cores) | frames/s |\n|---|---|---|---|---|\n",
     );
+    let mut first = None;
     for (video, scene) in [
         ("face (video_face.toml)", "configs/video_face.toml"),
         (
@@ -195,8 +192,10 @@ pub fn face_speed(frames: usize) -> Result<String> {
                 r.frames,
                 r.frames as f64 / took
             );
+            first.get_or_insert((r, took));
         }
     }
+    let (report, whole) = first.ok_or_else(|| Error::Internal("no clip".into()))?;
     // The stages alone, on one core.
     let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
     let spec = scene

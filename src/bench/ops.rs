@@ -204,6 +204,17 @@ fn time_op(op: &Op, device: &Device) -> (f64, f64) {
     (forward, t.elapsed().as_secs_f64() * 1e3)
 }
 
+/// The encoder-only step's loss, mean(maps²) + mean(light²) + mean(camera²): what
+/// `scripts/torch_reference.py` uses too (no decoder).
+pub fn encoder_loss(model: &crate::learn::model::UNet, x: Tensor<4>) -> Tensor<1> {
+    let enc = model.forward(x);
+    let mut l = enc.maps.powi_scalar(2).mean();
+    for h in [enc.light_logits, enc.camera_logits].into_iter().flatten() {
+        l = l + h.powi_scalar(2).mean();
+    }
+    l
+}
+
 /// The encoder step split into its phases: forward, backward, optimiser (median ms).
 fn step_phases(cfg: &ModelConfig, device: &Device, reps: usize) -> [f64; 3] {
     let scene = Scene::default();
@@ -217,11 +228,7 @@ fn step_phases(cfg: &ModelConfig, device: &Device, reps: usize) -> [f64; 3] {
     let mut times = [Vec::new(), Vec::new(), Vec::new()];
     for rep in 0..=reps {
         let t = Instant::now();
-        let enc = model.forward(x.clone());
-        let mut l = enc.maps.powi_scalar(2).mean();
-        for h in [enc.light_logits, enc.camera_logits].into_iter().flatten() {
-            l = l + h.powi_scalar(2).mean();
-        }
+        let l = encoder_loss(&model, x.clone());
         let _ = to_vec(l.clone());
         let forward = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
