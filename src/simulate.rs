@@ -20,7 +20,7 @@ use crate::io::{StagedDir, write_atomic, write_json};
 use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
 use crate::physics::image::{linear_to_srgb, render_pixel};
 use crate::physics::light::{LightBasis, N_ILLUMINANTS};
-use crate::physics::skin::{FBLOOD_MAX, SkinModel};
+use crate::physics::skin::{FBLOOD_MAX, Preset, SkinModel};
 use crate::scene::{FixedCamera, Scene};
 use crate::spectra::{CameraDatabase, Grid};
 
@@ -38,6 +38,27 @@ pub const FITZPATRICK_FMEL: [(f64, f64); 6] = [
     (0.18, 0.28),
     (0.28, 0.40),
 ];
+/// The `layered` preset's ranges, calibrated so each type's mean colour (D65, CIELAB) lands in
+/// measured skin's (`bench --only fidelity`): light I–II, medium III–IV, dark V, darkest VI.
+pub const FITZPATRICK_FMEL_LAYERED: [(f64, f64); 6] = [
+    (0.028, 0.042),
+    (0.042, 0.058),
+    (0.058, 0.076),
+    (0.076, 0.096),
+    (0.15, 0.2),
+    (0.22, 0.28),
+];
+/// Base dermal blood fraction range: `paper`/`bioface`, `layered` (its reticular dermis).
+pub const FBLOOD_BASE: (f64, f64) = (0.01, 0.03);
+pub const FBLOOD_BASE_LAYERED: (f64, f64) = (0.02, 0.032);
+
+/// The base melanin ranges per type and the base blood range a preset's simulation draws from.
+pub fn type_ranges(preset: Preset) -> ([(f64, f64); 6], (f64, f64)) {
+    match preset {
+        Preset::Layered => (FITZPATRICK_FMEL_LAYERED, FBLOOD_BASE_LAYERED),
+        Preset::Paper | Preset::Bioface => (FITZPATRICK_FMEL, FBLOOD_BASE),
+    }
+}
 pub const FITZPATRICK_NAMES: [&str; 6] = ["I", "II", "III", "IV", "V", "VI"];
 
 /// The Fitzpatrick group (I–II, III–IV, V–VI) of a type 1..=6.
@@ -218,9 +239,10 @@ impl Simulator {
         rng.set_stream(index as u64);
         let n = self.size;
         let skin_type = (index % 6) as u8 + 1;
-        let (lo, hi) = FITZPATRICK_FMEL[skin_type as usize - 1];
+        let (fmel_ranges, (blo, bhi)) = type_ranges(self.scene.spectral.preset);
+        let (lo, hi) = fmel_ranges[skin_type as usize - 1];
         let fmel_base = rng.random_range(lo..hi);
-        let fblood_base = rng.random_range(0.01..0.03);
+        let fblood_base = rng.random_range(blo..bhi);
         let tone = LowFreq::new(&mut rng, 6, 2.5);
         let flush = LowFreq::new(&mut rng, 6, 2.5);
         // Freckles (more on light skin) and moles, in pixel units.

@@ -57,7 +57,7 @@ fn fixed_scene(reflectance: Reflectance, light: &str, camera: &str) -> Scene {
 #[test]
 fn tensor_reflectance_matches_the_f64_reference_for_both_presets() {
     let d = device();
-    for preset in [Preset::Paper, Preset::Bioface] {
+    for preset in [Preset::Paper, Preset::Bioface, Preset::Layered] {
         let dec = Decoder::new(&analytic_scene(preset), &d).unwrap();
         let model = SkinModel::new(preset, &dec.grid).unwrap();
         let pts = [
@@ -117,14 +117,20 @@ fn lut_gather_matches_the_scalar_bilinear_sample() {
 fn reflectance_gradients_match_finite_differences() {
     let d = device();
     let grid = Grid::paper();
-    let model = SkinModel::new(Preset::Paper, &grid).unwrap();
     let weights: Vec<f64> = (0..33).map(|k| 1.0 + 0.1 * k as f64).collect();
     let size = 64;
-    let lut = SkinLut::build(&model, size).unwrap();
     // Points away from table nodes, so the piecewise-linear table has a derivative there.
     let pts = [(0.31, 0.47), (0.62, 0.18), (0.2, 0.83)];
-    for reflectance in [Reflectance::Analytic, Reflectance::Lut] {
+    for (preset, reflectance) in [
+        (Preset::Paper, Reflectance::Analytic),
+        (Preset::Paper, Reflectance::Lut),
+        (Preset::Layered, Reflectance::Analytic),
+        (Preset::Layered, Reflectance::Lut),
+    ] {
+        let model = SkinModel::new(preset, &grid).unwrap();
+        let lut = SkinLut::build(&model, size).unwrap();
         let mut scene = Scene::default();
+        scene.spectral.preset = preset;
         scene.spectral.reflectance = reflectance;
         scene.spectral.lut_size = size;
         let dec = Decoder::new(&scene, &d).unwrap();
@@ -151,12 +157,12 @@ fn reflectance_gradients_match_finite_differences() {
             let fd_b = (f(a, b + h) - f(a, b - h)) / (2.0 * h);
             assert!(
                 (gm[i] as f64 - fd_m).abs() <= 2e-3 * fd_m.abs() + 1e-3,
-                "{reflectance:?} d/du_mel at {i}: {} vs {fd_m}",
+                "{preset:?} {reflectance:?} d/du_mel at {i}: {} vs {fd_m}",
                 gm[i]
             );
             assert!(
                 (gb[i] as f64 - fd_b).abs() <= 2e-3 * fd_b.abs() + 1e-3,
-                "{reflectance:?} d/du_blood at {i}: {} vs {fd_b}",
+                "{preset:?} {reflectance:?} d/du_blood at {i}: {} vs {fd_b}",
                 gb[i]
             );
         }
@@ -357,7 +363,7 @@ fn stages_follow_the_scene() {
 #[test]
 fn stability_fractions_at_0_1_and_1e_30_forward_and_gradient() {
     let d = device();
-    for preset in [Preset::Paper, Preset::Bioface] {
+    for preset in [Preset::Paper, Preset::Bioface, Preset::Layered] {
         let dec = Decoder::new(&analytic_scene(preset), &d).unwrap();
         let vals = [0.0, 1.0, 1e-30];
         let mut fm = Vec::new();

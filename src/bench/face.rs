@@ -68,6 +68,7 @@ fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f
         encode: false,
         path: RenderPath::Auto,
         table_size: 128,
+        preset: None,
     }
 }
 

@@ -9,6 +9,7 @@ pub mod all;
 pub mod curves;
 pub mod decoder;
 pub mod face;
+pub mod fidelity;
 pub mod ops;
 pub mod video;
 
@@ -16,6 +17,7 @@ use std::path::Path;
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
+use crate::physics::skin::Preset;
 
 /// `biofacenet bench`'s request.
 pub struct Request<'a> {
@@ -74,6 +76,36 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             let path = face::contact_sheet(a.out)?;
             eprintln!("wrote {}", path.display());
         }
+        "fidelity" => {
+            let (per_type, size) = if quick { (2, 48) } else { (6, 64) };
+            let mut rows = Vec::new();
+            for p in [Preset::Paper, Preset::Bioface, Preset::Layered] {
+                rows.extend(fidelity::preset_rows(p, per_type, size)?);
+            }
+            print!("{}", fidelity::markdown(&rows));
+            let png = a.out.join("fidelity.png");
+            let json = a.out.join("fidelity.json");
+            if !a.force && (png.exists() || json.exists()) {
+                return Err(Error::invalid(
+                    "out",
+                    format!(
+                        "no fidelity.png or fidelity.json in {} yet (use --force to replace them)",
+                        a.out.display()
+                    ),
+                ));
+            }
+            crate::io::create_output_dir(a.out, &png)?;
+            fidelity::plot(&rows, &png)?;
+            crate::io::write_json(
+                &json,
+                &serde_json::json!({
+                    "rows": rows, "groups": fidelity::groups(&rows),
+                    "light": "D65", "camera": "PCA mean (b = 0)", "per_type": per_type, "size": size,
+                    "seed": 2026, "versions": crate::io::versions(),
+                }),
+            )?;
+            eprintln!("wrote {} and fidelity.json", png.display());
+        }
         "lut" => {
             let rows = decoder::lut_vs_analytic(backend, quick)?;
             print!("{}", decoder::lut_table_markdown(&rows));
@@ -102,7 +134,7 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             return Err(Error::invalid(
                 "only",
                 format!(
-                    "`all`, `lut`, `train`, `encoder-step`, `encoder-ops`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
+                    "`all`, `fidelity`, `lut`, `train`, `encoder-step`, `encoder-ops`, `direct-fit`, `video`, `pulse`, `face-pulse`, `face-speed`, `contact-sheet` or `curves`, got `{other}`"
                 ),
             ));
         }

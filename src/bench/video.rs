@@ -269,6 +269,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         encode: false,
         path: RenderPath::Auto,
         table_size: 128,
+        preset: None,
     };
     let depth = Modulation::Depth {
         depth: crate::video::synthesize::plan::DEFAULT_DEPTH,

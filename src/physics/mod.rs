@@ -3,5 +3,6 @@
 
 pub mod camera;
 pub mod image;
+pub mod layered;
 pub mod light;
 pub mod skin;

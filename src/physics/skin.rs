@@ -9,6 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
+use crate::physics::layered::{self, LayeredBand, Surface};
 use crate::spectra::{Grid, Table, files};
 
 /// Epidermis thickness, cm.
@@ -40,6 +41,9 @@ pub enum Preset {
     /// The authors' MATLAB generator, quirks included (oxygenation applied twice, μ_base in mm⁻¹
     /// used as an optical depth).
     Bioface,
+    /// Surface reflection, a scattering epidermis, papillary and reticular dermis
+    /// (`physics::layered`): colours calibrated to measured skin, for rPPG data.
+    Layered,
 }
 
 impl std::str::FromStr for Preset {
@@ -48,9 +52,10 @@ impl std::str::FromStr for Preset {
         match s.to_ascii_lowercase().as_str() {
             "paper" => Ok(Preset::Paper),
             "bioface" => Ok(Preset::Bioface),
+            "layered" => Ok(Preset::Layered),
             _ => Err(crate::error::Error::invalid(
                 "preset",
-                format!("`paper` or `bioface`, got `{s}`"),
+                format!("`paper`, `bioface` or `layered`, got `{s}`"),
             )),
         }
     }
@@ -77,11 +82,20 @@ pub struct SkinBand {
     pub mu_s: f64,
 }
 
-/// Per-band skin coefficients on a grid, for one preset.
+/// Per-band skin coefficients on a grid, for one preset: the affine form (`paper`, `bioface`)
+/// or the layered one (`layered`: `bands` is empty).
 #[derive(Debug, Clone)]
 pub struct SkinModel {
     pub preset: Preset,
     pub bands: Vec<SkinBand>,
+    pub layered: Option<Layered>,
+}
+
+/// The layered preset's per-band coefficients and its surface.
+#[derive(Debug, Clone)]
+pub struct Layered {
+    pub bands: Vec<LayeredBand>,
+    pub surface: Surface,
 }
 
 impl SkinModel {
@@ -94,6 +108,38 @@ impl SkinModel {
         let eps_hb = hb.on_grid("hb_cm-1_per_M", grid)?;
         let molar = C_HB_G_PER_L / M_HB_G_PER_MOL; // mol/L
         let ln10 = LN10_PRAHL;
+        let blood =
+            |i: usize, sat: f64| ln10 * molar * (sat * eps_hbo2[i] + (1.0 - sat) * eps_hb[i]);
+        if preset == Preset::Layered {
+            let bands = grid
+                .wavelengths()
+                .iter()
+                .enumerate()
+                .map(|(i, &l)| {
+                    let mu_mel = RHO_EU * C_EU_G_PER_L * eps_eu[i]
+                        + (1.0 - RHO_EU) * C_PH_G_PER_L * eps_ph[i];
+                    let base = mu_base(l);
+                    LayeredBand {
+                        epi0: base,
+                        epi_mel: mu_mel - base,
+                        epi_s: layered::A_EPI_CM * (l / 500.0).powf(-layered::B_EPI),
+                        pap_a: layered::F_PAP * blood(i, SATURATION)
+                            + (1.0 - layered::F_PAP) * base,
+                        ret0: base,
+                        ret_blood: blood(i, layered::SATURATION_ART) - base,
+                        mu_s: mu_s_reduced(l),
+                    }
+                })
+                .collect();
+            return Ok(Self {
+                preset,
+                bands: Vec::new(),
+                layered: Some(Layered {
+                    bands,
+                    surface: Surface::new(layered::N_SKIN),
+                }),
+            });
+        }
         let bands = grid
             .wavelengths()
             .iter()
@@ -101,8 +147,7 @@ impl SkinModel {
             .map(|(i, &l)| {
                 let mu_mel =
                     RHO_EU * C_EU_G_PER_L * eps_eu[i] + (1.0 - RHO_EU) * C_PH_G_PER_L * eps_ph[i];
-                let mu_blood =
-                    ln10 * molar * (SATURATION * eps_hbo2[i] + (1.0 - SATURATION) * eps_hb[i]);
+                let mu_blood = blood(i, SATURATION);
                 let base = mu_base(l);
                 let mu_s = mu_s_reduced(l);
                 match preset {
@@ -114,7 +159,8 @@ impl SkinModel {
                         derm_blood: mu_blood - base,
                         mu_s,
                     },
-                    Preset::Bioface => {
+                    // (`Layered` returned above.)
+                    Preset::Bioface | Preset::Layered => {
                         let base_mm = base / 10.0;
                         let mu_oxy = SATURATION * ln10 * eps_hbo2[i] * molar;
                         let mu_deoxy = (1.0 - SATURATION) * ln10 * eps_hb[i] * molar;
@@ -130,15 +176,38 @@ impl SkinModel {
                 }
             })
             .collect();
-        Ok(Self { preset, bands })
+        Ok(Self {
+            preset,
+            bands,
+            layered: None,
+        })
     }
 
     /// R at every band (scalar f64 reference).
     pub fn reflectance(&self, fmel: f64, fblood: f64) -> Vec<f64> {
-        self.bands
-            .iter()
-            .map(|b| reflectance_band(b, fmel, fblood))
-            .collect()
+        match &self.layered {
+            Some(l) => l
+                .bands
+                .iter()
+                .map(|b| layered::reflectance_band(b, &l.surface, fmel, fblood))
+                .collect(),
+            None => self
+                .bands
+                .iter()
+                .map(|b| reflectance_band(b, fmel, fblood))
+                .collect(),
+        }
+    }
+
+    /// How many bands.
+    pub fn len(&self) -> usize {
+        self.layered
+            .as_ref()
+            .map_or(self.bands.len(), |l| l.bands.len())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 
@@ -225,7 +294,7 @@ impl SkinLut {
                 format!("at least 2 per side, got {size}"),
             ));
         }
-        let bands = model.bands.len();
+        let bands = model.len();
         let mut values = Vec::with_capacity(size * size * bands);
         for i in 0..size {
             let fblood = fblood_from_u(Self::axis(size, i));
@@ -312,6 +381,44 @@ mod tests {
         }
     }
 
+    /// Values from an independent NumPy implementation of `physics::layered` (1 nm grid,
+    /// 20 000-step Fresnel average), at table nodes so no interpolation enters.
+    #[test]
+    fn layered_preset_matches_reference_values() {
+        let g = Grid::paper();
+        let m = SkinModel::new(Preset::Layered, &g).unwrap();
+        for (fmel, fblood, want) in [
+            (0.013, 0.02, [0.35230, 0.37999, 0.56490]),
+            (0.10, 0.05, [0.11463, 0.16895, 0.33702]),
+            (0.4, 0.03, [0.04990, 0.06326, 0.11537]),
+        ] {
+            for (l, w) in [450.0, 550.0, 650.0].into_iter().zip(want) {
+                let r = at(&m, &g, fmel, fblood, l);
+                assert!(
+                    (r - w).abs() < 6e-6,
+                    "fmel {fmel} fblood {fblood} λ {l}: {r} vs {w}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn layered_pulse_darkens_green_most_and_melanin_blue_most() {
+        let g = Grid::paper();
+        let m = SkinModel::new(Preset::Layered, &g).unwrap();
+        let k = |l: f64| g.wavelengths().iter().position(|&w| w == l).unwrap();
+        let (lo, hi) = (m.reflectance(0.05, 0.03), m.reflectance(0.05, 0.0303));
+        let rel = |l: f64| (lo[k(l)] - hi[k(l)]) / lo[k(l)];
+        assert!(rel(550.0) > rel(450.0) && rel(450.0) > rel(650.0) && rel(650.0) > 0.0);
+        let dark = m.reflectance(0.3, 0.03);
+        let ratio = |l: f64| dark[k(l)] / lo[k(l)];
+        assert!(ratio(450.0) < ratio(550.0) && ratio(550.0) < ratio(650.0));
+        // The surface reflection floors every band.
+        let black = m.reflectance(1.0, 1.0);
+        let re = crate::physics::layered::Surface::new(crate::physics::layered::N_SKIN).r_e;
+        assert!(black.iter().all(|&r| r >= re && r < re + 0.03), "{black:?}");
+    }
+
     #[test]
     fn stable_form_equals_textbook_form_and_has_the_right_limits() {
         for &(mu_a, mu_s) in &[(0.5, 20.0), (3.0, 40.0), (30.0, 10.0), (1e-3, 50.0)] {
@@ -342,6 +449,7 @@ mod tests {
         // beyond it its doubled blood term drives R below f64's smallest number.
         for (preset, fm_max, fb_max) in [
             (Preset::Paper, 1.0, 1.0),
+            (Preset::Layered, 1.0, 1.0),
             (Preset::Bioface, FMEL_MAX, FBLOOD_MAX),
         ] {
             let g = Grid::new(5).unwrap();

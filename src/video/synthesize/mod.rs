@@ -109,6 +109,20 @@ fn table_spot_check(t: &RgbTable, spectral: &Spectral, source: &Source, scale0: 
     e
 }
 
+/// The skin model a job renders with: `preset` if it names one, else the simulated truth's
+/// (its set's manifest), else the scene's.
+fn job_preset(job: &Job, scene: &Scene) -> Result<crate::physics::skin::Preset> {
+    if let Some(p) = job.preset {
+        return Ok(p);
+    }
+    if let Some(set) = job.truth.as_deref().and_then(std::path::Path::parent)
+        && let Some((_, sim_scene, _, _)) = crate::simulate::manifest_seed_scene(set)?
+    {
+        return Ok(sim_scene.spectral.preset);
+    }
+    Ok(scene.spectral.preset)
+}
+
 /// Make one video.
 pub fn synthesize(
     job: &Job,
@@ -122,6 +136,7 @@ pub fn synthesize(
         None => Scene::default(),
     };
     check_job(job)?;
+    scene.spectral.preset = job_preset(job, &scene)?;
     let (source, start) = job_source(job, &scene, backend)?;
     if let Some(s) = &start {
         // A photo's video is a rendered face, lit as the photo was.
@@ -136,7 +151,7 @@ pub fn synthesize(
     let seed = job.seed.unwrap_or(0);
     let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
     let p = ppg.at_rate(job.fps, frames)?;
-    let scale = blood_scale(&p, job.modulation)?;
+    let scale = blood_scale(&p, job.modulation.resolve(scene.spectral.preset))?;
     let spectral = Spectral::new(&source, scene.spectral.preset)?;
     let use_table = job.path != RenderPath::Full;
     let table = if use_table {

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::physics::skin::Preset;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase", tag = "kind")]
@@ -14,11 +15,39 @@ pub enum Modulation {
     Ratio,
     /// fblood_t = fblood_ref · (1 + depth · p̃_t), p̃ = the PPG min–max normalised to [-1, 1].
     Depth { depth: f64 },
+    /// `Depth` at the skin model's default depth (`default_depth`).
+    #[serde(rename = "default_depth")]
+    DefaultDepth,
     /// No modulation (a negative control).
     None,
 }
 
+/// The default depth of the affine presets (`paper`, `bioface`): their fblood is all the
+/// dermis's blood.
 pub const DEFAULT_DEPTH: f64 = 0.05;
+/// The default depth of `layered`: its fblood is the reticular (arteriolar) blood, and ±1.5 %
+/// of it puts green AC/DC in real skin's 0.1–0.5 % (`bench --only fidelity`).
+pub const DEFAULT_DEPTH_LAYERED: f64 = 0.015;
+
+/// The default modulation depth for a skin model.
+pub fn default_depth(preset: Preset) -> f64 {
+    match preset {
+        Preset::Layered => DEFAULT_DEPTH_LAYERED,
+        Preset::Paper | Preset::Bioface => DEFAULT_DEPTH,
+    }
+}
+
+impl Modulation {
+    /// `DefaultDepth` made concrete for a skin model.
+    pub fn resolve(self, preset: Preset) -> Self {
+        match self {
+            Modulation::DefaultDepth => Modulation::Depth {
+                depth: default_depth(preset),
+            },
+            other => other,
+        }
+    }
+}
 
 /// The per-frame blood scale s_t from the PPG at the video rate.
 pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
@@ -39,7 +68,12 @@ pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
             }
             Ok(p.iter().map(|v| v / mean).collect())
         }
-        Modulation::Depth { depth } => {
+        Modulation::Depth { .. } | Modulation::DefaultDepth => {
+            // (`DefaultDepth` unresolved: the affine presets' depth.)
+            let depth = match m {
+                Modulation::Depth { depth } => depth,
+                _ => DEFAULT_DEPTH,
+            };
             if !(depth.is_finite() && (0.0..1.0).contains(&depth)) {
                 return Err(Error::invalid(
                     "--depth",
@@ -119,6 +153,9 @@ pub struct Job {
     pub path: RenderPath,
     #[serde(default = "default_table")]
     pub table_size: usize,
+    /// Skin model (default: a simulated truth's, else the scene's).
+    #[serde(default)]
+    pub preset: Option<Preset>,
 }
 
 fn default_fps() -> f64 {
@@ -128,9 +165,7 @@ fn default_seconds() -> f64 {
     70.0
 }
 fn default_modulation() -> Modulation {
-    Modulation::Depth {
-        depth: DEFAULT_DEPTH,
-    }
+    Modulation::DefaultDepth
 }
 fn default_bits() -> u8 {
     8

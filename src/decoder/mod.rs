@@ -4,15 +4,19 @@
 //! the encoder's logits. `Decoder::stages` lists what runs.
 
 use burn::tensor::activation::{relu, sigmoid, softmax};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant, WHITE_D65};
 use crate::physics::image::XYZ_TO_SRGB;
 use crate::physics::light::{self, CCT_MIN_K, CCT_SPAN_K, LightBasis, N_ILLUMINANTS};
-use crate::physics::skin::{self, D_DERMIS_CM, FBLOOD_MAX, FMEL_MAX, SkinLut, SkinModel, U_MIN};
+use crate::physics::skin::{FBLOOD_MAX, FMEL_MAX, SkinLut, SkinModel, U_MIN};
 use crate::scene::{FixedCamera, Reflectance, Scene, SceneKind};
 use crate::spectra::{CameraDatabase, Grid};
+
+mod skin;
+use skin::{SkinBands, skin_reflectance_tensor};
+pub use skin::{lut_sample, phi_tensor, r_dermis_tensor};
 
 /// f64 rows → a 2-D f32 tensor.
 pub fn tensor2(rows: &[Vec<f64>], device: &Device) -> Tensor<2> {
@@ -27,55 +31,6 @@ pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         .convert::<f32>()
         .try_to_vec::<f32>()
         .expect("f32 tensor data")
-}
-
-/// Per-band skin coefficients as [1, bands] rows (the analytic path's constants).
-struct SkinBands {
-    epi0: Tensor<2>,
-    epi_mel: Tensor<2>,
-    epi_blood: Tensor<2>,
-    derm0: Tensor<2>,
-    derm_blood: Tensor<2>,
-    mu_s: Tensor<2>,
-}
-
-impl SkinBands {
-    fn new(model: &SkinModel, device: &Device) -> Self {
-        let row =
-            |f: fn(&skin::SkinBand) -> f64| tensor2(&[model.bands.iter().map(f).collect()], device);
-        Self {
-            epi0: row(|b| b.epi0),
-            epi_mel: row(|b| b.epi_mel),
-            epi_blood: row(|b| b.epi_blood),
-            derm0: row(|b| b.derm0),
-            derm_blood: row(|b| b.derm_blood),
-            mu_s: row(|b| b.mu_s),
-        }
-    }
-}
-
-/// φ(y) = (1 - e^{-y})/y with the series 1 - y/2 below 1e-4 (both branches finite, so the
-/// unselected branch cannot poison the gradient).
-pub fn phi_tensor<const D: usize>(y: Tensor<D>) -> Tensor<D> {
-    let eps = 1e-4;
-    let small = y.clone().lower_elem(eps);
-    let y_safe = y.clone().clamp_min(eps);
-    let exact = (y_safe.clone().neg().exp().neg() + 1.0) / y_safe;
-    let series = y.mul_scalar(-0.5) + 1.0;
-    exact.mask_where(small, series)
-}
-
-/// Stable Kubelka–Munk dermis reflectance (eq. 7; see `physics::skin::r_dermis`).
-pub fn r_dermis_tensor<const D: usize>(mu_a: Tensor<D>, mu_s: Tensor<D>, d: f64) -> Tensor<D> {
-    let mu_a = mu_a.clamp_min(1e-12);
-    let total = mu_a.clone() + mu_s.mul_scalar(2.0);
-    let beta = (mu_a.clone() / total.clone()).sqrt();
-    let k = (mu_a * total.clone()).sqrt();
-    let g = total.mul_scalar(2.0 * d) * phi_tensor(k.mul_scalar(2.0 * d));
-    let one_minus = beta.clone().neg() + 1.0;
-    let num = (beta.clone() * beta).neg().add_scalar(1.0) * g.clone();
-    let den = one_minus.clone() * one_minus * g + 4.0;
-    num / den
 }
 
 /// How the reflectance stage is evaluated.
@@ -489,45 +444,6 @@ impl Decoder {
             specular: specular_out,
         })
     }
-}
-
-/// R(fmel, fblood) for [P] fractions → [P, bands] (eq. 4 with the stable eq. 7).
-fn skin_reflectance_tensor(b: &SkinBands, fmel: Tensor<1>, fblood: Tensor<1>) -> Tensor<2> {
-    let [p] = fmel.dims();
-    let fmel = fmel.reshape([p, 1]);
-    let fblood = fblood.reshape([p, 1]);
-    let od_epi = b.epi0.clone() + b.epi_mel.clone() * fmel + b.epi_blood.clone() * fblood.clone();
-    let mu_a = b.derm0.clone() + b.derm_blood.clone() * fblood;
-    let mu_s = b.mu_s.clone().expand(mu_a.dims());
-    od_epi.mul_scalar(-2.0).exp() * r_dermis_tensor(mu_a, mu_s, D_DERMIS_CM)
-}
-
-/// Bilinear 4-tap gather from a [size·size, bands] table at coordinates u ∈ [0.01, 1] ([P]).
-/// Gradients flow to the coordinates through the interpolation weights.
-pub fn lut_sample(
-    table: &Tensor<2>,
-    size: usize,
-    u_mel: Tensor<1>,
-    u_blood: Tensor<1>,
-) -> Tensor<2> {
-    let last = (size - 1) as f64;
-    let pos = |u: Tensor<1>| {
-        u.sub_scalar(U_MIN)
-            .mul_scalar(last / (1.0 - U_MIN))
-            .clamp(0.0, last)
-    };
-    let (px, py) = (pos(u_mel), pos(u_blood));
-    let x0 = px.clone().detach().floor().clamp(0.0, last - 1.0);
-    let y0 = py.clone().detach().floor().clamp(0.0, last - 1.0);
-    let tx = (px - x0.clone()).unsqueeze_dim::<2>(1);
-    let ty = (py - y0.clone()).unsqueeze_dim::<2>(1);
-    let base: Tensor<1, Int> = (y0.mul_scalar(size as f64) + x0).int();
-    let g = |offset: i64| table.clone().select(0, base.clone().add_scalar(offset));
-    let (g00, g01, g10, g11) = (g(0), g(1), g(size as i64), g(size as i64 + 1));
-    let one_tx = tx.clone().neg().add_scalar(1.0);
-    let top = g00 * one_tx.clone() + g01 * tx.clone();
-    let bottom = g10 * one_tx + g11 * tx;
-    top * ty.clone().neg().add_scalar(1.0) + bottom * ty
 }
 
 /// D(T) relative SPD for [N, 1] CCTs from the basis [3, bands] (unrounded M1, M2; both x_D

@@ -7,11 +7,14 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::inspect::{self, CameraChoice};
 use crate::learn::config::TrainConfig;
 use crate::physics::skin::Preset;
 use crate::scene::Scene;
 use crate::video::synthesize::plan::{Job, Manifest, Modulation, parse_shard};
+
+mod inspect;
+pub use inspect::InspectCmd;
+use inspect::inspect_cmd;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -28,6 +31,10 @@ pub struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "parsed once per process: boxing the arguments would save nothing that matters"
+)]
 pub enum Command {
     /// Print one piece of the physics as JSON.
     Inspect {
@@ -104,6 +111,10 @@ pub struct SimulateArgs {
     /// layout) or `mesh` (the face mesh's UV layout, for videos rendered on the mesh).
     #[arg(long, value_enum, default_value_t = crate::simulate::Layout::Flat)]
     pub layout: crate::simulate::Layout,
+    /// Skin model (overrides the scene's): `paper` (the decoder's default), `bioface` or
+    /// `layered` (colours calibrated to measured skin: the one for rPPG data).
+    #[arg(long)]
+    pub preset: Option<Preset>,
 }
 
 #[derive(Args, Debug)]
@@ -234,9 +245,13 @@ pub struct SynthesizeArgs {
     /// `depth` (fblood·(1 + d·p̃), p̃ in [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
     #[arg(long, default_value = "depth")]
     pub modulation: String,
-    /// The depth d of `--modulation depth`.
-    #[arg(long, default_value_t = crate::video::synthesize::plan::DEFAULT_DEPTH)]
-    pub depth: f64,
+    /// The depth d of `--modulation depth` (default: the skin model's, 0.05 for `paper` and
+    /// `bioface`, 0.015 for `layered`, whose fblood is the pulsing reticular blood).
+    #[arg(long)]
+    pub depth: Option<f64>,
+    /// Skin model (default: the simulated truth's, else the scene's).
+    #[arg(long)]
+    pub preset: Option<Preset>,
     /// PNG bit depth of the frames.
     #[arg(long, default_value_t = 8)]
     pub bits: u8,
@@ -314,80 +329,6 @@ pub struct BenchArgs {
     pub baseline: Option<PathBuf>,
 }
 
-#[derive(Subcommand, Debug)]
-pub enum InspectCmd {
-    /// Skin reflectance spectrum R(λ) for fmel, fblood (analytic, f64).
-    Skin {
-        #[arg(long)]
-        fmel: f64,
-        #[arg(long)]
-        fblood: f64,
-        #[arg(long, default_value = "paper")]
-        preset: Preset,
-        /// Wavelength step, nm (divides 320).
-        #[arg(long, default_value_t = 10)]
-        step: u32,
-    },
-    /// Relative SPD of an illuminant (A and D: 100 at 560 nm; F as tabulated by CIE).
-    Light {
-        /// a, d, f1..f12.
-        #[arg(long)]
-        kind: String,
-        /// CCT in K for --kind d (4000..25000).
-        #[arg(long)]
-        cct: Option<f64>,
-        #[arg(long, default_value_t = 10)]
-        step: u32,
-    },
-    /// Camera sensitivities as the decoder uses them and T (wb raw → XYZ, row-major).
-    Camera {
-        /// PCA weights `b1,b2` in [-3, 3].
-        #[arg(
-            long,
-            conflicts_with = "name",
-            required_unless_present = "name",
-            allow_hyphen_values = true
-        )]
-        b: Option<String>,
-        /// A database camera, e.g. "Canon 40D".
-        #[arg(long)]
-        name: Option<String>,
-        #[arg(long, default_value_t = 10)]
-        step: u32,
-    },
-    /// One pixel through the whole image formation.
-    Pixel {
-        #[arg(long)]
-        fmel: f64,
-        #[arg(long)]
-        fblood: f64,
-        /// d:6500, d65, a, f1..f12.
-        #[arg(long)]
-        light: String,
-        #[arg(
-            long,
-            conflicts_with = "name",
-            required_unless_present = "name",
-            allow_hyphen_values = true
-        )]
-        b: Option<String>,
-        #[arg(long)]
-        name: Option<String>,
-        #[arg(long, default_value = "paper")]
-        preset: Preset,
-        #[arg(long, default_value_t = 10)]
-        step: u32,
-    },
-}
-
-fn camera_choice(b: Option<String>, name: Option<String>) -> Result<CameraChoice> {
-    match (b, name) {
-        (Some(b), None) => CameraChoice::parse_b(&b),
-        (None, Some(n)) => Ok(CameraChoice::Name(n)),
-        _ => Err(Error::invalid("camera", "exactly one of --b or --name")),
-    }
-}
-
 fn is_tty() -> bool {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal()
@@ -397,7 +338,7 @@ fn to_json(v: &impl serde::Serialize) -> Result<serde_json::Value> {
     serde_json::to_value(v).map_err(|e| Error::Internal(e.to_string()))
 }
 
-fn print_json(v: &serde_json::Value) -> Result<()> {
+pub(crate) fn print_json(v: &serde_json::Value) -> Result<()> {
     println!(
         "{}",
         serde_json::to_string_pretty(v).map_err(|e| Error::Internal(e.to_string()))?
@@ -422,34 +363,14 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn inspect_cmd(what: InspectCmd) -> Result<()> {
-    let v = match what {
-        InspectCmd::Skin {
-            fmel,
-            fblood,
-            preset,
-            step,
-        } => inspect::skin(fmel, fblood, preset, step)?,
-        InspectCmd::Light { kind, cct, step } => inspect::light(&kind, cct, step)?,
-        InspectCmd::Camera { b, name, step } => inspect::camera(&camera_choice(b, name)?, step)?,
-        InspectCmd::Pixel {
-            fmel,
-            fblood,
-            light,
-            b,
-            name,
-            preset,
-            step,
-        } => inspect::pixel(fmel, fblood, &light, &camera_choice(b, name)?, preset, step)?,
-    };
-    print_json(&v)
-}
-
 fn simulate(a: SimulateArgs) -> Result<()> {
-    let scene = match a.scene {
+    let mut scene = match a.scene {
         Some(p) => Scene::load(&p)?,
         None => Scene::default(),
     };
+    if let Some(p) = a.preset {
+        scene.spectral.preset = p;
+    }
     let opts = crate::simulate::SimulateOptions {
         count: a.count,
         size: a.size,
@@ -555,7 +476,10 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
             .collect());
     }
     let modulation = match a.modulation.as_str() {
-        "depth" => Modulation::Depth { depth: a.depth },
+        "depth" => match a.depth {
+            Some(depth) => Modulation::Depth { depth },
+            None => Modulation::DefaultDepth,
+        },
         "ratio" => Modulation::Ratio,
         "none" => Modulation::None,
         other => {
@@ -591,6 +515,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         encode: a.encode,
         path: a.path,
         table_size: a.table_size,
+        preset: a.preset,
     }])
 }
 

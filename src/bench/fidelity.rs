@@ -1,0 +1,395 @@
+//! `bench --only fidelity`: how each skin preset's simulated types compare with measured skin.
+//! Per preset and Fitzpatrick type, `simulate`'s albedos under D65 and the PCA-mean camera:
+//! CIELAB and ITA° (mean over skin pixels, then over samples; white = a perfect diffuse
+//! reflector), from the rendered pixels and from the spectra directly (what a spectrophotometer
+//! reports); and the blood volume pulse: AC/DC per channel of the skin's mean colour as fblood
+//! moves by ±depth (the preset's default), its unit vector and angle to de Haan & van Leest's
+//! [0.33, 0.77, 0.53], in white-balanced camera RGB (where that signature is defined) and in the
+//! rendered linear sRGB frames. Also the L*–b* locus of each preset against the measured groups.
+
+use std::path::Path;
+
+use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::bench::all::plot_err;
+use crate::error::Result;
+use crate::physics::camera::{self, CameraPca, PcaVariant};
+use crate::physics::image::render_pixel;
+use crate::physics::light::{Illuminant, LightBasis};
+use crate::physics::skin::{Preset, SkinModel};
+use crate::scene::Scene;
+use crate::simulate::{FITZPATRICK_NAMES, Simulator, render_step};
+use crate::spectra::{CameraDatabase, Grid};
+
+/// The blood volume pulse signature for a white-balanced camera (de Haan & van Leest 2014).
+pub const PBV: [f64; 3] = [0.33, 0.77, 0.53];
+
+/// A measured group: name, the types it holds, L*, a*, b* ranges (Xiao et al. 2017; ISSA
+/// summaries; the table).
+pub struct Measured {
+    pub name: &'static str,
+    pub types: &'static [u8],
+    pub l: (f64, f64),
+    pub a: (f64, f64),
+    pub b: (f64, f64),
+}
+
+/// Light, medium, dark, darkest (a* "about 10–11 in every group": 9–12 accepted).
+pub const MEASURED: [Measured; 4] = [
+    Measured {
+        name: "light",
+        types: &[1, 2],
+        l: (60.0, 65.0),
+        a: (9.0, 12.0),
+        b: (14.0, 15.0),
+    },
+    Measured {
+        name: "medium",
+        types: &[3, 4],
+        l: (53.0, 59.0),
+        a: (9.0, 12.0),
+        b: (16.0, 19.0),
+    },
+    Measured {
+        name: "dark",
+        types: &[5],
+        l: (33.0, 46.0),
+        a: (9.0, 12.0),
+        b: (10.0, 19.0),
+    },
+    Measured {
+        name: "darkest",
+        types: &[6],
+        l: (27.0, 46.0),
+        a: (9.0, 12.0),
+        b: (13.0, 15.0),
+    },
+];
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TypeRow {
+    pub preset: Preset,
+    pub skin_type: String,
+    pub samples: usize,
+    /// Rendered (D65, PCA-mean camera, linear sRGB → CIELAB): L*, a*, b*, ITA°.
+    pub lab: [f64; 3],
+    pub ita_deg: f64,
+    /// From the spectra directly (CIE 1931 2°, D65).
+    pub lab_spectral: [f64; 3],
+    /// AC/DC (peak to peak over mean, %) per channel, white-balanced camera RGB.
+    pub acdc_camera_pct: [f64; 3],
+    pub signature_camera: [f64; 3],
+    pub angle_camera_deg: f64,
+    /// The same in the rendered linear sRGB.
+    pub acdc_srgb_pct: [f64; 3],
+    pub angle_srgb_deg: f64,
+    pub depth: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupRow {
+    pub preset: Preset,
+    pub group: String,
+    pub lab: [f64; 3],
+    pub within: [bool; 3],
+}
+
+fn lab_of(c: [f64; 3]) -> [f64; 3] {
+    let l: Lab<D65, f64> = LinSrgb::new(c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)).into_color();
+    [l.l, l.a, l.b]
+}
+
+/// ITA° = atan((L* − 50)/b*) in degrees.
+pub fn ita(lab: [f64; 3]) -> f64 {
+    (lab[0] - 50.0).atan2(lab[2]).to_degrees()
+}
+
+fn unit(v: [f64; 3]) -> [f64; 3] {
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
+    v.map(|x| x / n)
+}
+
+/// Angle in degrees between two directions.
+pub fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (a, b) = (unit(a), unit(b));
+    (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
+/// The spectral CIELAB of reflectance `r` under unit-sum `e` with CMFs `cmf` (white: R = 1).
+fn lab_spectral(r: &[f64], e: &[f64], cmf: &[Vec<f64>]) -> [f64; 3] {
+    let xyz = |rr: &dyn Fn(usize) -> f64| -> [f64; 3] {
+        std::array::from_fn(|c| (0..e.len()).map(|k| e[k] * rr(k) * cmf[c][k]).sum())
+    };
+    let (s, w) = (xyz(&|k| r[k]), xyz(&|_| 1.0));
+    let f = |t: f64| {
+        if t > (6.0f64 / 29.0).powi(3) {
+            t.cbrt()
+        } else {
+            t / (3.0 * (6.0f64 / 29.0).powi(2)) + 4.0 / 29.0
+        }
+    };
+    let (fx, fy, fz) = (f(s[0] / w[0]), f(s[1] / w[1]), f(s[2] / w[2]));
+    [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+}
+
+/// The fidelity rows of one preset: `per_type` samples of each type at `size` px.
+pub fn preset_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<TypeRow>> {
+    let text = "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nb = [0.0, 0.0]\n";
+    let mut scene = Scene::from_toml(text, Path::new("fidelity.toml"))?;
+    scene.spectral.preset = preset;
+    let sim = Simulator::new(size, &scene)?;
+    let grid = Grid::new(render_step(scene.spectral.step_nm))?;
+    let skin = SkinModel::new(preset, &grid)?;
+    let (w, cct) = Illuminant::parse("d65")?.one_hot();
+    let e = LightBasis::new(&grid)?.mixture(&w, cct);
+    let db = CameraDatabase::load()?;
+    let s = CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities([0.0, 0.0], &grid);
+    let cmf = camera::cmf_on_grid(&grid)?;
+    let t = camera::t_matrix(&s, &cmf)?;
+    let depth = crate::video::synthesize::plan::default_depth(preset);
+    // The rendered perfect diffuse reflector: CIELAB's white for the rendered pixels.
+    let white = render_pixel(&vec![1.0; grid.len()], &e, &s, &t).linear_srgb;
+    let mut rows = Vec::new();
+    for ty in 1..=6u8 {
+        let (mut lab, mut lab_s) = ([0.0; 3], [0.0; 3]);
+        let (mut ac_cam, mut ac_srgb) = ([0.0; 3], [0.0; 3]);
+        for i in 0..per_type {
+            let sample = sim.sample(2026, (ty as usize - 1) + 6 * i)?;
+            debug_assert_eq!(sample.truth.skin_type, ty);
+            let skin_px: Vec<usize> = (0..sample.mask.len()).filter(|&k| sample.mask[k]).collect();
+            let n = skin_px.len().max(1) as f64;
+            let (mut l_img, mut ls_img) = ([0.0; 3], [0.0; 3]);
+            let mut means = [[0.0; 3]; 3]; // camera wb at 1−d, 1, 1+d
+            let mut means_srgb = [[0.0; 3]; 3];
+            for &k in &skin_px {
+                let rgb: [f64; 3] =
+                    std::array::from_fn(|c| sample.linear_rgb[k * 3 + c] / white[c]);
+                let px = lab_of(rgb);
+                let (m, b) = (sample.fmel[k] as f64, sample.fblood[k] as f64);
+                let r0 = skin.reflectance(m, b);
+                let ps = lab_spectral(&r0, &e, &cmf);
+                for c in 0..3 {
+                    l_img[c] += px[c] / n;
+                    ls_img[c] += ps[c] / n;
+                }
+                for (j, f) in [1.0 - depth, 1.0, 1.0 + depth].into_iter().enumerate() {
+                    let r = if j == 1 {
+                        r0.clone()
+                    } else {
+                        skin.reflectance(m, b * f)
+                    };
+                    let p = render_pixel(&r, &e, &s, &t);
+                    for c in 0..3 {
+                        means[j][c] += p.white_balanced[c] / n;
+                        means_srgb[j][c] += p.linear_srgb[c] / n;
+                    }
+                }
+            }
+            for c in 0..3 {
+                lab[c] += l_img[c] / per_type as f64;
+                lab_s[c] += ls_img[c] / per_type as f64;
+                ac_cam[c] += 100.0 * (means[0][c] - means[2][c]) / means[1][c] / per_type as f64;
+                ac_srgb[c] += 100.0 * (means_srgb[0][c] - means_srgb[2][c])
+                    / means_srgb[1][c].max(1e-12)
+                    / per_type as f64;
+            }
+        }
+        rows.push(TypeRow {
+            preset,
+            skin_type: FITZPATRICK_NAMES[ty as usize - 1].into(),
+            samples: per_type,
+            lab,
+            ita_deg: ita(lab),
+            lab_spectral: lab_s,
+            acdc_camera_pct: ac_cam,
+            signature_camera: unit(ac_cam),
+            angle_camera_deg: angle_deg(ac_cam, PBV),
+            acdc_srgb_pct: ac_srgb,
+            angle_srgb_deg: angle_deg(ac_srgb, PBV),
+            depth,
+        });
+    }
+    Ok(rows)
+}
+
+/// Group means of the rendered CIELAB and whether each lies in the measured range.
+pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
+    let mut out = Vec::new();
+    let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
+    presets.dedup();
+    for p in presets {
+        for g in &MEASURED {
+            let sel: Vec<&TypeRow> = rows
+                .iter()
+                .filter(|r| {
+                    r.preset == p
+                        && g.types
+                            .iter()
+                            .any(|&t| FITZPATRICK_NAMES[t as usize - 1] == r.skin_type)
+                })
+                .collect();
+            let n = sel.len().max(1) as f64;
+            let lab: [f64; 3] =
+                std::array::from_fn(|c| sel.iter().map(|r| r.lab[c]).sum::<f64>() / n);
+            let inside = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
+            out.push(GroupRow {
+                preset: p,
+                group: g.name.into(),
+                lab,
+                within: [
+                    inside(lab[0], g.l),
+                    inside(lab[1], g.a),
+                    inside(lab[2], g.b),
+                ],
+            });
+        }
+    }
+    out
+}
+
+/// Whether a preset's L*–b* locus bends back: b* peaks at a type between I and VI and falls by
+/// at least 2 to type VI (measured skin: a peak of 18–20 near L* 50–60, 10–15 when dark).
+pub fn bends_back(rows: &[TypeRow], preset: Preset) -> bool {
+    let b: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.preset == preset)
+        .map(|r| r.lab[2])
+        .collect();
+    let Some((peak, &max)) = b.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1)) else {
+        return false;
+    };
+    peak > 0 && peak + 1 < b.len() && b[b.len() - 1] < max - 2.0
+}
+
+/// The markdown tables.
+pub fn markdown(rows: &[TypeRow]) -> String {
+    let mut s = String::from(
+        "| preset | type | L* | a* | b* | ITA° | spectral L* a* b* | AC/DC % R G B (camera) | signature (camera) | angle camera | angle sRGB | depth |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {:?} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} {:.1} {:.1} | {:.3} {:.3} {:.3} | [{:.2}, {:.2}, {:.2}] | {:.1}° | {:.1}° | {} |\n",
+            r.preset,
+            r.skin_type,
+            r.lab[0],
+            r.lab[1],
+            r.lab[2],
+            r.ita_deg,
+            r.lab_spectral[0],
+            r.lab_spectral[1],
+            r.lab_spectral[2],
+            r.acdc_camera_pct[0],
+            r.acdc_camera_pct[1],
+            r.acdc_camera_pct[2],
+            r.signature_camera[0],
+            r.signature_camera[1],
+            r.signature_camera[2],
+            r.angle_camera_deg,
+            r.angle_srgb_deg,
+            r.depth
+        );
+    }
+    s += "\n| preset | measured group | L* | a* | b* | L* in range | a* in range | b* in range |\n|---|---|---|---|---|---|---|---|\n";
+    for g in groups(rows) {
+        let m = MEASURED
+            .iter()
+            .find(|m| m.name == g.group)
+            .expect("a measured group");
+        let yes = |ok: bool, (lo, hi): (f64, f64)| {
+            format!("{} ({lo}–{hi})", if ok { "yes" } else { "no" })
+        };
+        s += &format!(
+            "| {:?} | {} | {:.1} | {:.1} | {:.1} | {} | {} | {} |\n",
+            g.preset,
+            g.group,
+            g.lab[0],
+            g.lab[1],
+            g.lab[2],
+            yes(g.within[0], m.l),
+            yes(g.within[1], m.a),
+            yes(g.within[2], m.b)
+        );
+    }
+    let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
+    presets.dedup();
+    s += "\n| preset | L*–b* locus bends back |\n|---|---|\n";
+    for p in presets {
+        s += &format!(
+            "| {p:?} | {} |\n",
+            if bends_back(rows, p) { "yes" } else { "no" }
+        );
+    }
+    s
+}
+
+/// The L*–b* plane: each preset's types (a line through I..VI) and the measured groups (boxes).
+pub fn plot(rows: &[TypeRow], path: &Path) -> Result<()> {
+    crate::bench::all::write_png(path, (900, 640), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "L*–b* of simulated types (D65) against measured skin",
+                ("sans-serif", 22),
+            )
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0f64..50f64, 10f64..85f64)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("b*")
+            .y_desc("L*")
+            .draw()
+            .map_err(plot_err)?;
+        let grey = RGBColor(120, 120, 120);
+        for m in &MEASURED {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(m.b.0, m.l.0), (m.b.1, m.l.1)],
+                    grey.mix(0.25).filled(),
+                )))
+                .map_err(plot_err)?
+                .label(format!("measured: {}", m.name))
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 10, y + 5)], grey.mix(0.4).filled())
+                });
+        }
+        let colours = [
+            RGBColor(200, 40, 40),
+            RGBColor(40, 90, 200),
+            RGBColor(20, 150, 60),
+        ];
+        let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
+        presets.dedup();
+        for (i, p) in presets.iter().enumerate() {
+            let c = colours[i % colours.len()];
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.preset == *p)
+                .map(|r| (r.lab[2], r.lab[0]))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(format!("{p:?}"))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|&xy| Circle::new(xy, 4, c.filled())))
+                .map_err(plot_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(plot_err)?;
+        Ok(())
+    })
+}
