@@ -52,6 +52,14 @@ fn inspect_skin_gives_the_reference_values() {
     ]);
     assert_eq!(v["wavelength_nm"].as_array().unwrap().len(), 65);
     assert!((at(&v, "reflectance", 650.0) - 0.71964).abs() < 6e-6);
+    // The layered preset (reference values from scripts/layered_reference.py).
+    let v = run(&[
+        "inspect", "skin", "--fmel", "0.1", "--fblood", "0.05", "--preset", "layered",
+    ]);
+    assert_eq!(v["preset"], "layered");
+    for (l, want) in [(450.0, 0.11463), (550.0, 0.16895), (650.0, 0.33702)] {
+        assert!((at(&v, "reflectance", l) - want).abs() < 6e-6);
+    }
 }
 
 #[test]

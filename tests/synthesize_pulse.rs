@@ -578,3 +578,73 @@ fn video_files_go_through_ffmpeg_or_name_it() {
         from_file["methods"][0]["clip_hr_bpm"]
     );
 }
+
+#[test]
+fn a_layered_truth_renders_with_its_preset_and_its_default_depth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = tmp.path().join("sim");
+    bin()
+        .args([
+            "simulate",
+            "--out",
+            sim.to_str().unwrap(),
+            "--count",
+            "2",
+            "--size",
+            "24",
+            "--seed",
+            "3",
+            "--preset",
+            "layered",
+        ])
+        .assert()
+        .success();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sim.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["scene"]["spectral"]["preset"], "layered");
+    let truth = sim.join("sim_00001");
+    let video = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "--truth",
+            truth.to_str().unwrap(),
+            "--ppg",
+            "synthetic:hr=70",
+            "--seconds",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = synth(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
+        let csv = std::fs::read_to_string(out.join("ppg.csv")).unwrap();
+        let scale: Vec<f64> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+            .collect();
+        let (lo, hi) = scale
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        (meta["scene"]["spectral"]["preset"].clone(), lo, hi)
+    };
+    let (preset, lo, hi) = video(&tmp.path().join("a"), &[]);
+    assert_eq!(preset, "layered", "the truth's preset");
+    assert!(
+        (lo - 0.985).abs() < 1e-9 && (hi - 1.015).abs() < 1e-9,
+        "{lo} {hi}"
+    );
+    let (preset, lo, hi) = video(&tmp.path().join("b"), &["--preset", "paper"]);
+    assert_eq!(preset, "paper", "--preset overrides");
+    assert!(
+        (lo - 0.95).abs() < 1e-9 && (hi - 1.05).abs() < 1e-9,
+        "{lo} {hi}"
+    );
+    let (_, lo, hi) = video(&tmp.path().join("c"), &["--depth", "0.1"]);
+    assert!(
+        (lo - 0.9).abs() < 1e-9 && (hi - 1.1).abs() < 1e-9,
+        "{lo} {hi}"
+    );
+}

@@ -7,7 +7,7 @@ use burn::tensor::{Tensor, TensorData};
 use crate::backend::Backend;
 use crate::decoder::{Decoder, to_vec};
 use crate::error::Result;
-use crate::physics::skin::{SkinModel, fblood_from_u, fmel_from_u};
+use crate::physics::skin::{Preset, SkinModel, fblood_from_u, fmel_from_u};
 use crate::scene::{Reflectance, Scene};
 use crate::spectra::Grid;
 
@@ -25,6 +25,7 @@ pub fn halton(i: usize, base: usize) -> f64 {
 /// One row of the table-vs-analytic comparison.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LutRow {
+    pub preset: Preset,
     /// `analytic` or `lut N`.
     pub path: String,
     pub build_ms: f64,
@@ -41,12 +42,20 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 
 /// Reflectance of the table path (64..512 per side) and the analytic path (both f32 tensors)
 /// against the f64 analytic model on 65 536 Halton points of the (u_mel, u_blood) square;
-/// time of one forward and one forward+backward over those points.
+/// time of one forward and one forward+backward over those points; for each preset.
 pub fn lut_vs_analytic(backend: Backend, quick: bool) -> Result<Vec<LutRow>> {
+    let mut rows = Vec::new();
+    for preset in [Preset::Paper, Preset::Bioface, Preset::Layered] {
+        rows.extend(lut_vs_analytic_preset(backend, quick, preset)?);
+    }
+    Ok(rows)
+}
+
+fn lut_vs_analytic_preset(backend: Backend, quick: bool, preset: Preset) -> Result<Vec<LutRow>> {
     let n_points = 65_536;
     let reps = if quick { 3 } else { 7 };
     let grid = Grid::paper();
-    let reference_model = SkinModel::new(Default::default(), &grid)?;
+    let reference_model = SkinModel::new(preset, &grid)?;
     let u: Vec<(f64, f64)> = (1..=n_points)
         .map(|i| (0.01 + 0.99 * halton(i, 2), 0.01 + 0.99 * halton(i, 3)))
         .collect();
@@ -69,6 +78,7 @@ pub fn lut_vs_analytic(backend: Backend, quick: bool) -> Result<Vec<LutRow>> {
     let configs: Vec<Option<usize>> = vec![None, Some(64), Some(128), Some(256), Some(512)];
     for size in configs {
         let mut scene = Scene::default();
+        scene.spectral.preset = preset;
         match size {
             Some(s) => scene.spectral.lut_size = s,
             None => scene.spectral.reflectance = Reflectance::Analytic,
@@ -99,6 +109,7 @@ pub fn lut_vs_analytic(backend: Backend, quick: bool) -> Result<Vec<LutRow>> {
             fwd_bwd.push(t.elapsed().as_secs_f64() * 1e3);
         }
         rows.push(LutRow {
+            preset,
             path: size.map_or("analytic".to_string(), |s| format!("lut {s}")),
             build_ms,
             forward_ms: median(fwd),
@@ -112,12 +123,18 @@ pub fn lut_vs_analytic(backend: Backend, quick: bool) -> Result<Vec<LutRow>> {
 
 pub fn lut_table_markdown(rows: &[LutRow]) -> String {
     let mut s = String::from(
-        "| path | build ms | forward ms (65 536 px × 33 bands) | forward+backward ms | max abs error | RMS error |\n|---|---|---|---|---|---|\n",
+        "| preset | path | build ms | forward ms (65 536 px × 33 bands) | forward+backward ms | max abs error | RMS error |\n|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         s += &format!(
-            "| {} | {:.1} | {:.2} | {:.2} | {:.2e} | {:.2e} |\n",
-            r.path, r.build_ms, r.forward_ms, r.forward_backward_ms, r.max_abs_error, r.rms_error
+            "| {:?} | {} | {:.1} | {:.2} | {:.2} | {:.2e} | {:.2e} |\n",
+            r.preset,
+            r.path,
+            r.build_ms,
+            r.forward_ms,
+            r.forward_backward_ms,
+            r.max_abs_error,
+            r.rms_error
         );
     }
     s

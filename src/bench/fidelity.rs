@@ -252,18 +252,25 @@ pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
     out
 }
 
-/// Whether a preset's L*–b* locus bends back: b* peaks at a type between I and VI and falls by
-/// at least 2 to type VI (measured skin: a peak of 18–20 near L* 50–60, 10–15 when dark).
+/// Whether a preset's L*–b* locus bends back as measured skin's does: b* peaks (≤ 22) at a
+/// type between I and VI lying at L* 45–65 (measured: 18–20 near L* 50–60), and the darkest
+/// type's b* is ≤ 15 and at least 2 below the peak (measured: 10–15 for dark skin).
 pub fn bends_back(rows: &[TypeRow], preset: Preset) -> bool {
-    let b: Vec<f64> = rows
+    let sel: Vec<&TypeRow> = rows.iter().filter(|r| r.preset == preset).collect();
+    let Some((peak, top)) = sel
         .iter()
-        .filter(|r| r.preset == preset)
-        .map(|r| r.lab[2])
-        .collect();
-    let Some((peak, &max)) = b.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1)) else {
+        .enumerate()
+        .max_by(|x, y| x.1.lab[2].total_cmp(&y.1.lab[2]))
+    else {
         return false;
     };
-    peak > 0 && peak + 1 < b.len() && b[b.len() - 1] < max - 2.0
+    let last = sel[sel.len() - 1].lab[2];
+    peak > 0
+        && peak + 1 < sel.len()
+        && top.lab[2] <= 22.0
+        && (45.0..=65.0).contains(&top.lab[0])
+        && last <= 15.0
+        && last < top.lab[2] - 2.0
 }
 
 /// The markdown tables.

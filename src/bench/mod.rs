@@ -28,6 +28,8 @@ pub struct Request<'a> {
     pub baseline: Option<&'a Path>,
     pub out: &'a Path,
     pub force: bool,
+    /// `pulse`: the skin model of the simulated albedos and videos.
+    pub preset: Preset,
 }
 
 /// Run the benchmark `a.only` and print its table(s).
@@ -61,7 +63,7 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             eprintln!("wrote {}", a.out.join("learning_curves.png").display());
         }
         "pulse" => {
-            let rows = video::pulse_round_trip(quick, a.checkpoint)?;
+            let rows = video::pulse_round_trip(quick, a.checkpoint, a.preset)?;
             print!("{}", video::pulse_markdown(&rows));
         }
         "face-pulse" => {

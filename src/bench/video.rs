@@ -7,6 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+use crate::physics::skin::Preset;
 use crate::scene::{Scene, VideoEffects};
 use crate::simulate::{FITZPATRICK_NAMES, Simulator, fitzpatrick_group};
 use crate::video::pulse::{HrEstimator, METHODS, Method};
@@ -162,6 +163,9 @@ pub struct PulseRow {
     pub snr_db: Option<f64>,
     pub clip_hr_bpm: Option<f64>,
     pub gt_clip_hr_bpm: Option<f64>,
+    /// The skin's mean blue level in the frames, 0–255.
+    pub mean_blue_255: f64,
+    pub preset: Preset,
 }
 
 struct TempDir(PathBuf);
@@ -174,12 +178,13 @@ impl Drop for TempDir {
 fn run_job(
     job: &Job,
     case: &str,
-    skin: u8,
+    (skin, preset): (u8, Preset),
     scene_name: &str,
     rows: &mut Vec<PulseRow>,
 ) -> Result<()> {
     crate::video::synthesize::synthesize(job, true, crate::backend::Backend::Flex, false)?;
     let rgb = crate::video::trace::mean_rgb(&job.out, None)?;
+    let mean_blue_255 = 255.0 * rgb.iter().map(|c| c[2]).sum::<f64>() / rgb.len() as f64;
     let gt = crate::video::ppg::PpgSource::Csv {
         path: job.out.join("ppg.csv"),
         rate_hz: None,
@@ -208,6 +213,8 @@ fn run_job(
             snr_db: met.snr_db_mean,
             clip_hr_bpm: r.clip_hr_bpm,
             gt_clip_hr_bpm: crate::video::pulse::heart_rate(&gt_bp, job.fps),
+            mean_blue_255,
+            preset,
         });
     }
     std::fs::remove_dir_all(&job.out).map_err(|e| Error::io(&job.out, e))?;
@@ -217,16 +224,22 @@ fn run_job(
 /// Synthesize and recover: one simulated albedo per Fitzpatrick type (128 px, seed 2027), the
 /// two shipped recordings, the `webcam` and `noise` scenes, a negative control (no modulation)
 /// per type, and, with a checkpoint, the round trip through `decompose`.
-pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<PulseRow>> {
+pub fn pulse_round_trip(
+    quick: bool,
+    checkpoint: Option<&Path>,
+    preset: Preset,
+) -> Result<Vec<PulseRow>> {
     let root = TempDir(
         std::env::temp_dir().join(format!("biofacenet-bench-pulse-{}", std::process::id())),
     );
     let size = if quick { 64 } else { 128 };
     let seconds = if quick { 40.0 } else { 70.0 };
     let sim_dir = root.0.join("sim");
+    let mut sim_scene = Scene::default();
+    sim_scene.spectral.preset = preset;
     let truths = crate::simulate::simulate(
         &sim_dir,
-        &Scene::default(),
+        &sim_scene,
         &crate::simulate::SimulateOptions {
             count: 6,
             size,
@@ -271,9 +284,8 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
         table_size: 128,
         preset: None,
     };
-    let depth = Modulation::Depth {
-        depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
-    };
+    // The preset's default depth (the truth's manifest names the preset).
+    let depth = Modulation::DefaultDepth;
     for (i, t) in truths.iter().enumerate() {
         for scene in scenes {
             for rec in recordings {
@@ -285,7 +297,7 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
                     depth,
                 );
                 j.truth = Some(sim_dir.join(&t.id));
-                run_job(&j, "pulse", t.skin_type, scene, &mut rows)?;
+                run_job(&j, "pulse", (t.skin_type, preset), scene, &mut rows)?;
             }
         }
         let mut j = job(
@@ -296,7 +308,13 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
             Modulation::None,
         );
         j.truth = Some(sim_dir.join(&t.id));
-        run_job(&j, "negative control", t.skin_type, scenes[0], &mut rows)?;
+        run_job(
+            &j,
+            "negative control",
+            (t.skin_type, preset),
+            scenes[0],
+            &mut rows,
+        )?;
         if let Some(run) = checkpoint {
             let mut j = job(
                 root.0.join("v"),
@@ -308,7 +326,13 @@ pub fn pulse_round_trip(quick: bool, checkpoint: Option<&Path>) -> Result<Vec<Pu
             j.albedo = Some(sim_dir.join("albedo").join(format!("{}.png", t.id)));
             j.checkpoint = Some(run.to_path_buf());
             j.size = Some(size);
-            run_job(&j, "via decompose", t.skin_type, scenes[0], &mut rows)?;
+            run_job(
+                &j,
+                "via decompose",
+                (t.skin_type, preset),
+                scenes[0],
+                &mut rows,
+            )?;
         }
     }
     Ok(rows)
@@ -330,7 +354,7 @@ pub fn pulse_markdown(rows: &[PulseRow]) -> String {
         }
     }
     let mut s = String::from(
-        "| case | scene | PPG | group | method | HR MAE (BPM) | max MAE in group | mean \\|r\\| | mean SNR (dB) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| preset | case | scene | PPG | group | method | HR MAE (BPM) | max MAE in group | mean \\|r\\| | mean SNR (dB) | lowest mean blue (/255) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for k in keys {
         let sel: Vec<&PulseRow> = rows
@@ -360,8 +384,10 @@ pub fn pulse_markdown(rows: &[PulseRow]) -> String {
                 format!("{:.2}", v.iter().sum::<f64>() / v.len() as f64)
             }
         };
+        let blue = sel.iter().map(|r| r.mean_blue_255).fold(f64::MAX, f64::min);
         s += &format!(
-            "| {} | {} | {} | {} | {:?} | {:.2} | {:.2} | {} | {} |\n",
+            "| {:?} | {} | {} | {} | {} | {:?} | {:.2} | {:.2} | {} | {} | {:.1} |\n",
+            sel[0].preset,
             k.0,
             k.1,
             k.2,
@@ -370,7 +396,8 @@ pub fn pulse_markdown(rows: &[PulseRow]) -> String {
             mae,
             max_mae,
             avg(&rr),
-            avg(&snr)
+            avg(&snr),
+            blue
         );
     }
     s

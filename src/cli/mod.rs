@@ -324,6 +324,9 @@ pub struct BenchArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub force: bool,
+    /// `pulse`: the skin model of its simulated albedos and videos.
+    #[arg(long, default_value = "paper")]
+    pub preset: Preset,
     /// `curves`: a second run to draw beside --checkpoint's.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
@@ -585,6 +588,7 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
             baseline: a.baseline.as_deref(),
             out: &a.out,
             force: a.force,
+            preset: a.preset,
         },
         backend,
     )
