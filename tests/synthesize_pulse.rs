@@ -628,6 +628,8 @@ fn a_layered_truth_renders_with_its_preset_and_its_default_depth() {
         let (lo, hi) = scale
             .iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        assert_eq!(meta["preset"], meta["scene"]["spectral"]["preset"]);
+        assert!((meta["modulation"]["depth"].as_f64().unwrap() - (hi - 1.0)).abs() < 1e-9);
         (meta["scene"]["spectral"]["preset"].clone(), lo, hi)
     };
     let (preset, lo, hi) = video(&tmp.path().join("a"), &[]);

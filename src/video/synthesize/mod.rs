@@ -216,6 +216,7 @@ pub fn synthesize(
             "source": source.describe,
             "ppg": ppg.describe(),
             "frames": frames, "fps": job.fps, "size": n,
+            "modulation": job.modulation.resolve(scene.spectral.preset), "preset": scene.spectral.preset,
             "render_path": path_name,
             "exposure_gain": plan.exposure_gain,
             "table_size": table.as_ref().map(|t| t.size),
