@@ -9,7 +9,8 @@
 
 use std::path::Path;
 
-use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
+use palette::white_point::{D65, WhitePoint};
+use palette::{IntoColor, Lab, LinSrgb, Xyz};
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -120,21 +121,17 @@ pub fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
         .to_degrees()
 }
 
-/// The spectral CIELAB of reflectance `r` under unit-sum `e` with CMFs `cmf` (white: R = 1).
+/// The spectral CIELAB of reflectance `r` under unit-sum `e` with CMFs `cmf` (white: R = 1):
+/// XYZ relative to the perfect reflector's, scaled to palette's D65 white, then palette's Lab.
 fn lab_spectral(r: &[f64], e: &[f64], cmf: &[Vec<f64>]) -> [f64; 3] {
     let xyz = |rr: &dyn Fn(usize) -> f64| -> [f64; 3] {
         std::array::from_fn(|c| (0..e.len()).map(|k| e[k] * rr(k) * cmf[c][k]).sum())
     };
     let (s, w) = (xyz(&|k| r[k]), xyz(&|_| 1.0));
-    let f = |t: f64| {
-        if t > (6.0f64 / 29.0).powi(3) {
-            t.cbrt()
-        } else {
-            t / (3.0 * (6.0f64 / 29.0).powi(2)) + 4.0 / 29.0
-        }
-    };
-    let (fx, fy, fz) = (f(s[0] / w[0]), f(s[1] / w[1]), f(s[2] / w[2]));
-    [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+    let n = <D65 as WhitePoint<f64>>::get_xyz();
+    let l: Lab<D65, f64> =
+        Xyz::<D65, f64>::new(s[0] / w[0] * n.x, s[1] / w[1] * n.y, s[2] / w[2] * n.z).into_color();
+    [l.l, l.a, l.b]
 }
 
 /// The fidelity rows of one preset: `per_type` samples of each type at `size` px.
