@@ -39,3 +39,46 @@ fn quick_bench_writes_csv_json_and_plots() {
     }
     assert!(String::from_utf8_lossy(&o.stdout).contains("| knob | variant |"));
 }
+
+#[test]
+fn fidelity_bench_writes_its_plot_and_json_and_keeps_them_without_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("fid");
+    let run = |force: bool| {
+        let mut args = vec![
+            "bench",
+            "--only",
+            "fidelity",
+            "--quick",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if force {
+            args.push("--force");
+        }
+        Command::cargo_bin("biofacenet")
+            .unwrap()
+            .args(&args)
+            .output()
+            .unwrap()
+    };
+    let o = run(false);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("| Layered | light |") && stdout.contains("locus bends back"));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fidelity.json")).unwrap()).unwrap();
+    assert_eq!(
+        json["rows"].as_array().unwrap().len(),
+        18,
+        "6 types × 3 presets"
+    );
+    assert!(json["versions"]["biofacenet"].is_string());
+    assert!(image::open(out.join("fidelity.png")).unwrap().width() >= 800);
+    let before = std::fs::read(out.join("fidelity.json")).unwrap();
+    let o = run(false);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert_eq!(std::fs::read(out.join("fidelity.json")).unwrap(), before);
+    assert!(run(true).status.success());
+}
