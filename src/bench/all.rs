@@ -58,7 +58,8 @@ pub struct Summary {
     pub versions: serde_json::Value,
 }
 
-fn lab(c: [f64; 3]) -> Lab<D65, f64> {
+/// Linear sRGB (negatives clipped) → CIELAB, D65.
+pub(crate) fn lab(c: [f64; 3]) -> Lab<D65, f64> {
     LinSrgb::new(c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)).into_color()
 }
 

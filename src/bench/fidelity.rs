@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use palette::white_point::{D65, WhitePoint};
-use palette::{IntoColor, Lab, LinSrgb, Xyz};
+use palette::{IntoColor, Lab, Xyz};
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -98,8 +98,15 @@ pub struct GroupRow {
 }
 
 fn lab_of(c: [f64; 3]) -> [f64; 3] {
-    let l: Lab<D65, f64> = LinSrgb::new(c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)).into_color();
+    let l = crate::bench::all::lab(c);
     [l.l, l.a, l.b]
+}
+
+/// The presets of `rows`, in order.
+fn presets(rows: &[TypeRow]) -> Vec<Preset> {
+    let mut p: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
+    p.dedup();
+    p
 }
 
 /// ITA° = atan((L* − 50)/b*) in degrees.
@@ -121,16 +128,22 @@ pub fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
         .to_degrees()
 }
 
-/// The spectral CIELAB of reflectance `r` under unit-sum `e` with CMFs `cmf` (white: R = 1):
-/// XYZ relative to the perfect reflector's, scaled to palette's D65 white, then palette's Lab.
-fn lab_spectral(r: &[f64], e: &[f64], cmf: &[Vec<f64>]) -> [f64; 3] {
-    let xyz = |rr: &dyn Fn(usize) -> f64| -> [f64; 3] {
-        std::array::from_fn(|c| (0..e.len()).map(|k| e[k] * rr(k) * cmf[c][k]).sum())
-    };
-    let (s, w) = (xyz(&|k| r[k]), xyz(&|_| 1.0));
+/// XYZ of reflectance `r` under unit-sum `e` with CMFs `cmf`.
+fn xyz(r: &[f64], e: &[f64], cmf: &[Vec<f64>]) -> [f64; 3] {
+    std::array::from_fn(|c| (0..e.len()).map(|k| e[k] * r[k] * cmf[c][k]).sum())
+}
+
+/// The spectral CIELAB of reflectance `r` (XYZ relative to the perfect reflector's `white`,
+/// scaled to palette's D65 white, then palette's Lab).
+fn lab_spectral(r: &[f64], e: &[f64], cmf: &[Vec<f64>], white: [f64; 3]) -> [f64; 3] {
+    let s = xyz(r, e, cmf);
     let n = <D65 as WhitePoint<f64>>::get_xyz();
-    let l: Lab<D65, f64> =
-        Xyz::<D65, f64>::new(s[0] / w[0] * n.x, s[1] / w[1] * n.y, s[2] / w[2] * n.z).into_color();
+    let l: Lab<D65, f64> = Xyz::<D65, f64>::new(
+        s[0] / white[0] * n.x,
+        s[1] / white[1] * n.y,
+        s[2] / white[2] * n.z,
+    )
+    .into_color();
     [l.l, l.a, l.b]
 }
 
@@ -150,7 +163,9 @@ pub fn preset_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<T
     let t = camera::t_matrix(&s, &cmf)?;
     let depth = crate::video::synthesize::plan::default_depth(preset);
     // The rendered perfect diffuse reflector: CIELAB's white for the rendered pixels.
-    let white = render_pixel(&vec![1.0; grid.len()], &e, &s, &t).linear_srgb;
+    let ones = vec![1.0; grid.len()];
+    let white = render_pixel(&ones, &e, &s, &t).linear_srgb;
+    let white_xyz = xyz(&ones, &e, &cmf);
     let mut rows = Vec::new();
     for ty in 1..=6u8 {
         let (mut lab, mut lab_s) = ([0.0; 3], [0.0; 3]);
@@ -169,7 +184,7 @@ pub fn preset_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<T
                 let px = lab_of(rgb);
                 let (m, b) = (sample.fmel[k] as f64, sample.fblood[k] as f64);
                 let r0 = skin.reflectance(m, b);
-                let ps = lab_spectral(&r0, &e, &cmf);
+                let ps = lab_spectral(&r0, &e, &cmf, white_xyz);
                 for c in 0..3 {
                     l_img[c] += px[c] / n;
                     ls_img[c] += ps[c] / n;
@@ -217,9 +232,7 @@ pub fn preset_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<T
 /// Group means of the rendered CIELAB and whether each lies in the measured range.
 pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
     let mut out = Vec::new();
-    let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
-    presets.dedup();
-    for p in presets {
+    for p in presets(rows) {
         for g in &MEASURED {
             let sel: Vec<&TypeRow> = rows
                 .iter()
@@ -319,10 +332,8 @@ pub fn markdown(rows: &[TypeRow]) -> String {
             yes(g.within[2], m.b)
         );
     }
-    let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
-    presets.dedup();
     s += "\n| preset | L*–b* locus bends back |\n|---|---|\n";
-    for p in presets {
+    for p in presets(rows) {
         s += &format!(
             "| {p:?} | {} |\n",
             if bends_back(rows, p) { "yes" } else { "no" }
@@ -368,9 +379,7 @@ pub fn plot(rows: &[TypeRow], path: &Path) -> Result<()> {
             RGBColor(40, 90, 200),
             RGBColor(20, 150, 60),
         ];
-        let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
-        presets.dedup();
-        for (i, p) in presets.iter().enumerate() {
+        for (i, p) in presets(rows).iter().enumerate() {
             let c = colours[i % colours.len()];
             let pts: Vec<(f64, f64)> = rows
                 .iter()
