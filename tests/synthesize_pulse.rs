@@ -630,6 +630,8 @@ fn a_layered_truth_renders_with_its_preset_and_its_default_depth() {
             .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
         assert_eq!(meta["preset"], meta["scene"]["spectral"]["preset"]);
         assert!((meta["modulation"]["depth"].as_f64().unwrap() - (hi - 1.0)).abs() < 1e-9);
+        assert_eq!(meta["blood_scale"]["max"].as_f64().unwrap(), hi);
+        assert_eq!(meta["blood_scale"]["min"].as_f64().unwrap(), lo);
         (meta["scene"]["spectral"]["preset"].clone(), lo, hi)
     };
     let (preset, lo, hi) = video(&tmp.path().join("a"), &[]);

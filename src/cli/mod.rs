@@ -242,7 +242,8 @@ pub struct SynthesizeArgs {
     /// Resample the maps to this many pixels a side.
     #[arg(long)]
     pub size: Option<usize>,
-    /// `depth` (fblood·(1 + d·p̃), p̃ in [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
+    /// `depth` (fblood·(1 + d·p̃), p̃ the PPG with its typical beat, the median over 2 s windows,
+    /// spanning [-1, 1]), `ratio` (fblood·p/mean p, the paper's) or `none`.
     #[arg(long, default_value = "depth")]
     pub modulation: String,
     /// The depth d of `--modulation depth` (default: the skin model's, 0.05 for `paper` and
@@ -288,7 +289,8 @@ pub struct PulseArgs {
     /// Skin mask PNG (default: mask.png beside the video, else non-black pixels).
     #[arg(long)]
     pub mask: Option<PathBuf>,
-    /// Ground-truth PPG CSV (`time_s,ppg`, e.g. a synthesized video's ppg.csv).
+    /// Ground-truth PPG CSV (`time_s,ppg`, e.g. a synthesized video's ppg.csv): adds each
+    /// method's HR and waveform scores and the pulse's colour signature (`signature`).
     #[arg(long)]
     pub gt: Option<PathBuf>,
     /// pos, chrom, green or all.
@@ -571,8 +573,13 @@ fn pulse(a: PulseArgs) -> Result<()> {
         }
         results.push(r);
     }
+    let signature = match &gt {
+        Some(g) => pulse::signature(&rgb, fps, g)?,
+        None => None,
+    };
     print_json(&serde_json::json!({
         "video": a.video.display().to_string(), "frames": rgb.len(), "fps": fps,
+        "signature": signature, "signature_reference": pulse::DE_HAAN_SIGNATURE,
         "band_hz": pulse::BAND_HZ, "hr_window_s": pulse::HR_WINDOW_S, "hr_stride_s": pulse::HR_STRIDE_S,
         "snr": "de Haan & Jeanne 2013 as in rPPG-Toolbox: power within ±0.1 Hz of the ground-truth HR and its 2nd harmonic over the rest of 0.6–3.3 Hz, dB",
         "methods": results, "versions": crate::io::versions(),

@@ -364,6 +364,63 @@ pub fn analyse(
     })
 }
 
+/// The blood-volume-pulse signature of de Haan & van Leest (2014): the normalised per-channel
+/// pulsatile amplitude of skin under a white-balanced camera.
+pub const DE_HAAN_SIGNATURE: [f64; 3] = [0.33, 0.77, 0.53];
+
+/// The pulse's colour direction in a video, against its ground truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct Signature {
+    /// Per channel: the band-passed relative colour (c / mean c − 1) regressed on the
+    /// band-passed ground truth, per unit of it.
+    pub per_gt_unit: [f64; 3],
+    /// `per_gt_unit` normalised and signed so that green is positive: a channel that moves
+    /// against green (brighter with more blood where green darkens) is negative.
+    pub unit: [f64; 3],
+    /// The angle between `unit` and `DE_HAAN_SIGNATURE`, degrees.
+    pub angle_deg: f64,
+}
+
+/// The pulse signature of mean-RGB frames against a ground truth at the same rate; `None` if a
+/// channel's mean is not positive or the truth does not vary in the pass band.
+pub fn signature(rgb: &[[f64; 3]], fps: f64, gt: &[f64]) -> Result<Option<Signature>> {
+    let n = rgb.len().min(gt.len());
+    let g = bandpass(&gt[..n], fps)?;
+    let gg: f64 = g.iter().map(|v| v * v).sum();
+    if !(gg > 0.0 && gg.is_finite()) {
+        return Ok(None);
+    }
+    let mut a = [0.0; 3];
+    for (c, ac) in a.iter_mut().enumerate() {
+        let m = mean(&rgb[..n].iter().map(|p| p[c]).collect::<Vec<_>>());
+        if !(m > 0.0 && m.is_finite()) {
+            return Ok(None);
+        }
+        let x = bandpass(
+            &rgb[..n].iter().map(|p| p[c] / m - 1.0).collect::<Vec<_>>(),
+            fps,
+        )?;
+        *ac = x.iter().zip(&g).map(|(x, g)| x * g).sum::<f64>() / gg;
+    }
+    let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return Ok(None);
+    }
+    let sign = if a[1] < 0.0 { -1.0 } else { 1.0 };
+    let unit = a.map(|v| sign * v / norm);
+    let r = DE_HAAN_SIGNATURE;
+    let rn = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let cos = (0..3)
+        .map(|c| unit[c] * r[c] / rn)
+        .sum::<f64>()
+        .clamp(-1.0, 1.0);
+    Ok(Some(Signature {
+        per_gt_unit: a,
+        unit,
+        angle_deg: cos.acos().to_degrees(),
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -397,6 +454,35 @@ mod tests {
             assert!(met.waveform_pearson_r.unwrap().abs() > 0.95, "{m:?}");
             assert!(met.snr_db_mean.unwrap() > 10.0, "{m:?}");
         }
+    }
+
+    #[test]
+    fn the_signature_of_a_known_pulse_and_of_a_blue_that_moves_the_wrong_way() {
+        let (fps, n) = (30.0, 1800);
+        let gt: Vec<f64> = (0..n)
+            .map(|i| (std::f64::consts::TAU * 75.0 / 60.0 * i as f64 / fps).sin())
+            .collect();
+        // More blood darkens: the frames move against the truth.
+        let dark: Vec<f64> = gt.iter().map(|v| -v).collect();
+        let s = signature(&sine_video(75.0, fps, n, 0.004), fps, &dark)
+            .unwrap()
+            .unwrap();
+        assert!(s.angle_deg < 0.5, "{s:?}");
+        assert!(
+            s.per_gt_unit[1] < 0.0 && (s.per_gt_unit[1] + 0.77 * 0.004).abs() < 1e-4,
+            "{s:?}"
+        );
+        let mut flipped = sine_video(75.0, fps, n, 0.004);
+        for p in flipped.iter_mut() {
+            p[2] = 0.6 - p[2];
+        }
+        let f = signature(&flipped, fps, &gt).unwrap().unwrap();
+        assert!(f.unit[2] < 0.0 && f.angle_deg > 60.0, "{f:?}");
+        assert!(
+            signature(&[[0.0, 0.5, 0.5]; 300], fps, &gt[..300])
+                .unwrap()
+                .is_none()
+        );
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! `biofacenet synthesize`: PPG-driven face videos (Wang et al. 2022).
 //!
 //! The blood map pulses per frame, fblood_t = fblood_ref · s_t, with s_t from the PPG
-//! (`ratio`: p_t / mean p, the paper's; `depth`: 1 + d·p̃_t with p̃ in [-1, 1]); each frame is
+//! (`ratio`: p_t / mean p, the paper's; `depth`: 1 + d·p̃_t with the typical beat of p̃ spanning
+//! [-1, 1], `plan::typical_beat`); each frame is
 //! decoded under the fixed light and camera of the source. With light and camera fixed, the
 //! spectral model collapses to an RGB table over (fmel, fblood) built once per video (cube-root
 //! axes over exactly the range the video needs); each frame is then a 2-D lookup. `--path full`
@@ -32,7 +33,7 @@ use crate::video::synthesize::effects::{Plan, video_mask};
 use crate::video::synthesize::output::{
     Lookup, Report, write_frames, write_mask, write_npy, write_ppg_csv,
 };
-use crate::video::synthesize::plan::{Job, RenderPath, blood_scale};
+use crate::video::synthesize::plan::{BEAT_WINDOW_S, Job, RenderPath, blood_scale, typical_beat};
 use crate::video::synthesize::sources::Source;
 
 /// A job's frame rate, duration and bit depth, checked.
@@ -151,7 +152,8 @@ pub fn synthesize(
     let seed = job.seed.unwrap_or(0);
     let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
     let p = ppg.at_rate(job.fps, frames)?;
-    let scale = blood_scale(&p, job.modulation.resolve(scene.spectral.preset))?;
+    let scale = blood_scale(&p, job.fps, job.modulation.resolve(scene.spectral.preset))?;
+    let beat = typical_beat(&p, job.fps);
     let spectral = Spectral::new(&source, scene.spectral.preset)?;
     let use_table = job.path != RenderPath::Full;
     let table = if use_table {
@@ -217,6 +219,8 @@ pub fn synthesize(
             "ppg": ppg.describe(),
             "frames": frames, "fps": job.fps, "size": n,
             "modulation": job.modulation.resolve(scene.spectral.preset), "preset": scene.spectral.preset,
+            "blood_scale": { "min": scale.iter().copied().fold(f64::MAX, f64::min), "max": scale.iter().copied().fold(f64::MIN, f64::max),
+                             "ppg_typical_beat": { "centre": beat.0, "half_peak_to_peak": beat.1, "window_s": BEAT_WINDOW_S } },
             "render_path": path_name,
             "exposure_gain": plan.exposure_gain,
             "table_size": table.as_ref().map(|t| t.size),

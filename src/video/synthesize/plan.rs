@@ -13,7 +13,8 @@ use crate::physics::skin::Preset;
 pub enum Modulation {
     /// fblood_t = fblood_ref · p_t / mean(p): the paper's; p must be strictly positive.
     Ratio,
-    /// fblood_t = fblood_ref · (1 + depth · p̃_t), p̃ = the PPG min–max normalised to [-1, 1].
+    /// fblood_t = fblood_ref · (1 + depth · p̃_t), p̃ = the PPG centred and scaled so its typical
+    /// beat spans [-1, 1] (`typical_beat`).
     Depth { depth: f64 },
     /// `Depth` at the skin model's default depth (`default_depth`).
     #[serde(rename = "default_depth")]
@@ -49,8 +50,42 @@ impl Modulation {
     }
 }
 
-/// The per-frame blood scale s_t from the PPG at the video rate.
-pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
+/// The window over which `depth` measures a beat: at least one beat at 30 BPM and above.
+pub const BEAT_WINDOW_S: f64 = 2.0;
+
+/// The PPG's typical beat, for `depth`: the median peak-to-peak over consecutive
+/// `BEAT_WINDOW_S` windows (one window for a shorter clip) and the median of their mid-ranges.
+/// Returns (centre, half the peak-to-peak). For a clean periodic PPG every window holds one
+/// whole beat and this is the clip's min–max; an artefact (a motion spike, a clipped stretch)
+/// no longer shrinks every other beat, as a min–max over the clip would (heartpy_data2's first
+/// 70 s at 30 fps: min–max 405, typical beat 172).
+pub fn typical_beat(p: &[f64], fps: f64) -> (f64, f64) {
+    let w = ((BEAT_WINDOW_S * fps).round() as usize).clamp(1, p.len().max(1));
+    let n = (p.len() / w).max(1);
+    let (mut spans, mut mids): (Vec<f64>, Vec<f64>) = (0..n)
+        .map(|k| {
+            let end = if k + 1 == n { p.len() } else { (k + 1) * w };
+            let (lo, hi) = p[k * w..end]
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+            (hi - lo, 0.5 * (hi + lo))
+        })
+        .unzip();
+    (median(&mut mids), 0.5 * median(&mut spans))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The per-frame blood scale s_t from the PPG at the video rate `fps`.
+pub fn blood_scale(p: &[f64], fps: f64, m: Modulation) -> Result<Vec<f64>> {
     let (lo, hi) = p
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
@@ -80,16 +115,31 @@ pub fn blood_scale(p: &[f64], m: Modulation) -> Result<Vec<f64>> {
                     format!("a depth in [0, 1), got {depth}"),
                 ));
             }
-            let span = hi - lo;
-            if span.is_nan() || span <= 1e-12 * (hi.abs() + lo.abs()).max(1e-300) {
+            let (centre, half) = typical_beat(p, fps);
+            if half.is_nan() || half <= 1e-12 * (hi.abs() + lo.abs()).max(1e-300) {
                 return Err(Error::invalid(
                     "ppg",
-                    format!("a PPG that varies over the clip, got a constant {lo}"),
+                    format!(
+                        "a PPG that varies over its beats: its typical peak-to-peak over {BEAT_WINDOW_S} s windows is {:.3e} (range {lo} to {hi})",
+                        2.0 * half
+                    ),
                 ));
             }
-            Ok(p.iter()
-                .map(|v| 1.0 + depth * (2.0 * (v - lo) / span - 1.0))
-                .collect())
+            let scale: Vec<f64> = p
+                .iter()
+                .map(|v| 1.0 + depth * (v - centre) / half)
+                .collect();
+            let least = scale.iter().copied().fold(f64::MAX, f64::min);
+            if least.is_nan() || least <= 0.0 {
+                return Err(Error::invalid(
+                    "--depth",
+                    format!(
+                        "a depth whose blood stays positive: the PPG's lowest point is {:.2} typical half-beats below its centre, so depth {depth} takes the blood to {least:.3}×; lower --depth or clean the PPG",
+                        (centre - lo) / half
+                    ),
+                ));
+            }
+            Ok(scale)
         }
     }
 }
@@ -241,14 +291,54 @@ mod tests {
 
     #[test]
     fn ratio_needs_a_positive_signal_and_depth_a_varying_one() {
-        assert!(blood_scale(&[1.0, -0.5, 2.0], Modulation::Ratio).is_err());
-        assert!(blood_scale(&[0.0, 1.0], Modulation::Ratio).is_err());
-        let s = blood_scale(&[1.0, 2.0, 3.0], Modulation::Ratio).unwrap();
+        assert!(blood_scale(&[1.0, -0.5, 2.0], 30.0, Modulation::Ratio).is_err());
+        assert!(blood_scale(&[0.0, 1.0], 30.0, Modulation::Ratio).is_err());
+        let s = blood_scale(&[1.0, 2.0, 3.0], 30.0, Modulation::Ratio).unwrap();
         assert!((s[1] - 1.0).abs() < 1e-12);
-        assert!(blood_scale(&[2.0; 5], Modulation::Depth { depth: 0.1 }).is_err());
-        let d = blood_scale(&[-1.0, 0.0, 3.0], Modulation::Depth { depth: 0.1 }).unwrap();
+        let depth = |d| Modulation::Depth { depth: d };
+        assert!(blood_scale(&[2.0; 5], 30.0, depth(0.1)).is_err());
+        // A clip shorter than one window: its min–max.
+        let d = blood_scale(&[-1.0, 0.0, 3.0], 30.0, depth(0.1)).unwrap();
         assert!((d[0] - 0.9).abs() < 1e-12 && (d[2] - 1.1).abs() < 1e-12);
-        assert!(blood_scale(&[0.0, 1.0], Modulation::Depth { depth: 1.5 }).is_err());
+        assert!(blood_scale(&[0.0, 1.0], 30.0, depth(1.5)).is_err());
+        for s in [
+            &d[..],
+            &blood_scale(&[1.0, 2.0, 3.0], 30.0, Modulation::Ratio).unwrap(),
+        ] {
+            assert!(s.iter().all(|v| v.is_finite() && *v > 0.0));
+        }
+    }
+
+    #[test]
+    fn depth_scales_the_typical_beat_and_an_artefact_does_not_shrink_it() {
+        // 20 s of a 1.2 Hz beat at 30 fps, amplitude 1 around 5.
+        let fps = 30.0;
+        let clean: Vec<f64> = (0..600)
+            .map(|i| 5.0 + (2.0 * std::f64::consts::PI * 1.2 * i as f64 / fps).sin())
+            .collect();
+        let s = blood_scale(&clean, fps, Modulation::Depth { depth: 0.05 }).unwrap();
+        let (lo, hi) = s
+            .iter()
+            .fold((9.0f64, 0.0f64), |(l, h), v| (l.min(*v), h.max(*v)));
+        assert!(
+            (lo - 0.95).abs() < 1e-3 && (hi - 1.05).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        // One spike of 6 beat amplitudes: the other beats keep ±5 %, the spike goes to 1.3.
+        let mut spiked = clean.clone();
+        spiked[300] = 11.0;
+        let t = blood_scale(&spiked, fps, Modulation::Depth { depth: 0.05 }).unwrap();
+        for (i, (a, b)) in s.iter().zip(&t).enumerate() {
+            if i != 300 {
+                assert!((a - b).abs() < 2e-3, "frame {i}: {a} against {b}");
+            }
+        }
+        assert!((t[300] - 1.3).abs() < 2e-3, "{}", t[300]);
+        // A depth that would take the spike's opposite below zero is refused, naming --depth.
+        let mut dip = clean;
+        dip[300] = -30.0;
+        let e = blood_scale(&dip, fps, Modulation::Depth { depth: 0.05 }).unwrap_err();
+        assert!(e.to_string().contains("--depth"), "{e}");
     }
 
     #[test]
