@@ -111,7 +111,7 @@ fn table_spot_check(t: &RgbTable, spectral: &Spectral, source: &Source, scale0: 
 }
 
 /// The skin model a job renders with: `preset` if it names one, else the simulated truth's
-/// (its set's manifest), else the scene's.
+/// (its set's manifest), else the checkpoint's (its run's config), else the scene's.
 fn job_preset(job: &Job, scene: &Scene) -> Result<crate::physics::skin::Preset> {
     if let Some(p) = job.preset {
         return Ok(p);
@@ -121,7 +121,21 @@ fn job_preset(job: &Job, scene: &Scene) -> Result<crate::physics::skin::Preset> 
     {
         return Ok(sim_scene.spectral.preset);
     }
+    if let Some(run) = job.checkpoint.as_deref() {
+        return checkpoint_preset(run);
+    }
     Ok(scene.spectral.preset)
+}
+
+/// The skin model a trained run decodes with: its maps are in that model's units.
+fn checkpoint_preset(run: &std::path::Path) -> Result<crate::physics::skin::Preset> {
+    let paths = crate::learn::checkpoint::RunPaths {
+        root: run.to_path_buf(),
+    };
+    Ok(crate::learn::config::TrainConfig::load(&paths.config())?
+        .scene
+        .spectral
+        .preset)
 }
 
 /// Make one video.
@@ -244,4 +258,26 @@ pub fn synthesize(
         path: path_name,
         table_max_abs_err: table_err,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_checkpoint_renders_with_the_preset_it_was_trained_on() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let tmp = tempfile::tempdir().unwrap();
+        for (config, preset) in [
+            (
+                "configs/layered.toml",
+                crate::physics::skin::Preset::Layered,
+            ),
+            ("configs/default.toml", crate::physics::skin::Preset::Paper),
+        ] {
+            std::fs::copy(root.join(config), tmp.path().join("config.toml")).unwrap();
+            assert_eq!(checkpoint_preset(tmp.path()).unwrap(), preset, "{config}");
+        }
+        assert!(checkpoint_preset(&tmp.path().join("missing")).is_err());
+    }
 }
