@@ -25,7 +25,9 @@ use crate::simulate::{FITZPATRICK_NAMES, Simulator, render_step};
 use crate::spectra::{CameraDatabase, Grid};
 
 /// The blood volume pulse signature for a white-balanced camera (de Haan & van Leest 2014).
-pub const PBV: [f64; 3] = [0.33, 0.77, 0.53];
+pub use crate::video::pulse::DE_HAAN_SIGNATURE as PBV;
+pub use crate::video::pulse::angle_deg;
+use crate::video::pulse::unit;
 
 /// A measured group: name, the types it holds, L*, a*, b* ranges (Xiao et al. 2017; ISSA
 /// summaries; the table).
@@ -112,20 +114,6 @@ fn presets(rows: &[TypeRow]) -> Vec<Preset> {
 /// ITA° = atan((L* − 50)/b*) in degrees.
 pub fn ita(lab: [f64; 3]) -> f64 {
     (lab[0] - 50.0).atan2(lab[2]).to_degrees()
-}
-
-fn unit(v: [f64; 3]) -> [f64; 3] {
-    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
-    v.map(|x| x / n)
-}
-
-/// Angle in degrees between two directions.
-pub fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let (a, b) = (unit(a), unit(b));
-    (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees()
 }
 
 /// XYZ of reflectance `r` under unit-sum `e` with CMFs `cmf`.

@@ -368,6 +368,21 @@ pub fn analyse(
 /// pulsatile amplitude of skin under a white-balanced camera.
 pub const DE_HAAN_SIGNATURE: [f64; 3] = [0.33, 0.77, 0.53];
 
+/// `v` scaled to unit length (a zero vector stays zero).
+pub fn unit(v: [f64; 3]) -> [f64; 3] {
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
+    v.map(|x| x / n)
+}
+
+/// Angle in degrees between two directions.
+pub fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (a, b) = (unit(a), unit(b));
+    (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
 /// The pulse's colour direction in a video, against its ground truth.
 #[derive(Debug, Clone, Serialize)]
 pub struct Signature {
@@ -407,17 +422,11 @@ pub fn signature(rgb: &[[f64; 3]], fps: f64, gt: &[f64]) -> Result<Option<Signat
         return Ok(None);
     }
     let sign = if a[1] < 0.0 { -1.0 } else { 1.0 };
-    let unit = a.map(|v| sign * v / norm);
-    let r = DE_HAAN_SIGNATURE;
-    let rn = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let cos = (0..3)
-        .map(|c| unit[c] * r[c] / rn)
-        .sum::<f64>()
-        .clamp(-1.0, 1.0);
+    let u = unit(a.map(|v| sign * v));
     Ok(Some(Signature {
         per_gt_unit: a,
-        unit,
-        angle_deg: cos.acos().to_degrees(),
+        unit: u,
+        angle_deg: angle_deg(u, DE_HAAN_SIGNATURE),
     }))
 }
 
