@@ -5,9 +5,16 @@
 //! default model's two up blocks' upsampling as it is (bilinear ×2, concatenate, 3×3 conv)
 //! against a 2×2 stride-2 transposed convolution to the skip's channels (the original U-Net's).
 //!
+//! Last, our own kernels (`learn::kernels::conv`) on plain slices at the model's shapes: the
+//! direct AVX-512 path against im2col + GEMM, and the weight gradient as one GEMM over the batch
+//! (which the kernels use at 8² and below).
+//!
 //!     cargo run --release --example conv_probe        # RAYON_NUM_THREADS=1 for one core
 
 use std::time::Instant;
+
+use biofacenet::learn::kernels;
+use biofacenet::learn::kernels::conv::{self, Dims, Path};
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2dConfig, ConvTranspose2dConfig};
@@ -52,9 +59,9 @@ fn time(f: impl Fn() -> Tensor<1>) -> (f64, f64) {
 fn main() {
     let device = Device::flex().autodiff();
     println!(
-        "| in → out @ size | GFLOP fwd | burn Conv2d fwd / bwd ms | GFLOP/s fwd | shifted slices + matmul fwd / bwd ms | max diff |"
+        "| in → out @ size | GFLOP fwd | burn Conv2d fwd / bwd ms | GFLOP/s fwd | shifted slices + matmul fwd / bwd ms | max diff | biofacenet kernel fwd / bwd ms | GFLOP/s fwd |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (i, o, s) in [
         (16, 16, 64),
         (48, 16, 64),
@@ -77,9 +84,11 @@ fn main() {
         let gflop = 2.0 * 16.0 * (s * s * i * o * 9) as f64 / 1e9;
         let (cf, cb) = time(|| conv.forward(x.clone()).sum());
         let (sf, sb) = time(|| shifted_matmul(x.clone(), w.clone()).sum());
+        let (kf, kb) = time(|| kernels::conv3x3(&conv, x.clone()).sum());
         println!(
-            "| {i} → {o} @ {s}² | {gflop:.3} | {cf:.1} / {cb:.1} | {:.1} | {sf:.1} / {sb:.1} | {diff:.1e} |",
-            gflop / cf * 1e3
+            "| {i} → {o} @ {s}² | {gflop:.3} | {cf:.1} / {cb:.1} | {:.1} | {sf:.1} / {sb:.1} | {diff:.1e} | {kf:.1} / {kb:.1} | {:.1} |",
+            gflop / cf * 1e3,
+            gflop / kf * 1e3
         );
     }
     println!();
@@ -121,6 +130,72 @@ fn main() {
         println!(
             "| {hi} @ {s}² → {lo} @ {}² | {af:.1} / {ab:.1} | {bf:.1} / {bb:.1} |",
             2 * s
+        );
+    }
+    kernel_paths();
+}
+
+/// Best of 4 runs of `f`, in ms.
+fn best_ms(mut f: impl FnMut()) -> f64 {
+    (0..4)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Our kernels' paths, forward and backward, at the default and paper models' shapes.
+fn kernel_paths() {
+    println!();
+    println!(
+        "| in → out @ size | direct fwd / bwd / weight-only bwd ms | im2col + GEMM fwd / bwd ms | weight grad, one GEMM over the batch ms |"
+    );
+    println!("|---|---|---|---|");
+    let shapes = [
+        (16, 16, 64),
+        (48, 16, 64),
+        (96, 32, 32),
+        (64, 64, 32),
+        (128, 128, 16),
+        (256, 256, 8),
+        (768, 256, 8),
+        (512, 512, 4),
+    ];
+    for (i, o, s) in shapes {
+        let d = Dims {
+            batch: 16,
+            c_in: i,
+            c_out: o,
+            h: s,
+            w: s,
+        };
+        let fill = |n: usize, m: usize| {
+            (0..n)
+                .map(|v| (v % m) as f32 * 0.01 - 0.4)
+                .collect::<Vec<f32>>()
+        };
+        let (x, w, dy) = (
+            fill(d.x_len(), 97),
+            fill(d.w_len(), 89),
+            fill(d.y_len(), 83),
+        );
+        let mut cells = Vec::new();
+        for path in [Path::best(), Path::Gemm] {
+            let f = best_ms(|| drop(conv::forward_on(path, &d, &x, &w, None)));
+            let b = best_ms(|| drop(conv::backward_on(path, &d, &x, &w, &dy, true)));
+            let bw = best_ms(|| drop(conv::backward_on(path, &d, &x, &w, &dy, false)));
+            cells.push(if path == Path::Gemm {
+                format!("{f:.1} / {b:.1}")
+            } else {
+                format!("{f:.1} / {b:.1} / {bw:.1} ({path:?})")
+            });
+        }
+        let wb = best_ms(|| drop(conv::weight_grad_batched(&d, &x, &dy)));
+        println!(
+            "| {i} → {o} @ {s}² | {} | {} | {wb:.1} |",
+            cells[0], cells[1]
         );
     }
 }

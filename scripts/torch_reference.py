@@ -177,7 +177,7 @@ def ops_of(filters, hidden, upsample="bilinear"):
 
     def double(i, o, s):
         for a, b in [(i, o), (o, o)]:
-            ops.extend([("conv 3×3", a, b, s), ("BatchNorm (train)", b, s), ("ReLU", b, s)])
+            ops.extend([("conv 3×3", a, b, s), ("BatchNorm (train) + ReLU", b, s)])
 
     for l in range(len(f)):
         if l > 0:
@@ -204,12 +204,9 @@ def op_runner(op):
         k = 3 if kind == "conv 3×3" else 1
         m, x = nn.Conv2d(i, o, k, padding=k // 2), inp(i, s)
         return lambda: m(x).sum()
-    if kind == "BatchNorm (train)":
+    if kind == "BatchNorm (train) + ReLU":
         m, x = nn.BatchNorm2d(op[1]).train(), inp(op[1], op[2])
-        return lambda: m(x).sum()
-    if kind == "ReLU":
-        x = inp(op[1], op[2])
-        return lambda: F.relu(x).sum()
+        return lambda: F.relu(m(x)).sum()
     if kind == "max pool 2×2":
         x = inp(op[1], op[2])
         return lambda: F.max_pool2d(x, 2, 2).sum()

@@ -113,15 +113,15 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             print!("{}", decoder::lut_table_markdown(&rows));
         }
         "encoder-step" => {
-            let rows = decoder::encoder_steps(backend, quick)?;
+            let rows = both_kernels(|| decoder::encoder_steps(backend, quick))?;
             print!("{}", decoder::steps_table_markdown(&rows));
         }
         "encoder-ops" => {
-            let rows = ops::encoder_ops(backend, quick)?;
+            let rows = both_kernels(|| ops::encoder_ops(backend, quick))?;
             print!("{}", ops::ops_markdown(&rows));
         }
         "train" => {
-            let rows = decoder::train_steps(backend, quick)?;
+            let rows = both_kernels(|| decoder::train_steps(backend, quick))?;
             print!("{}", decoder::steps_table_markdown(&rows));
         }
         "direct-fit" => {
@@ -142,4 +142,41 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Rows from burn's own operations, then from our kernels (`learn::kernels`), each model
+/// labelled with which; the process's setting is restored afterwards.
+fn both_kernels<R: Labelled>(run: impl Fn() -> Result<Vec<R>>) -> Result<Vec<R>> {
+    let before = crate::learn::kernels::enabled();
+    let mut rows = Vec::new();
+    for on in [false, true] {
+        crate::learn::kernels::set_enabled(on);
+        let result = run();
+        if result.is_err() {
+            crate::learn::kernels::set_enabled(before);
+        }
+        for mut row in result? {
+            row.label(if on { "our kernels" } else { "burn ops" });
+            rows.push(row);
+        }
+    }
+    crate::learn::kernels::set_enabled(before);
+    Ok(rows)
+}
+
+/// A benchmark row whose model name can say which kernels ran.
+trait Labelled {
+    fn label(&mut self, what: &str);
+}
+
+impl Labelled for decoder::StepRow {
+    fn label(&mut self, what: &str) {
+        self.model = format!("{}, {what}", self.model);
+    }
+}
+
+impl Labelled for ops::OpRow {
+    fn label(&mut self, what: &str) {
+        self.model = format!("{}, {what}", self.model);
+    }
 }

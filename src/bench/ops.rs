@@ -7,12 +7,12 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2dConfig, ConvTranspose2dConfig};
+
+use crate::learn::kernels;
 use burn::nn::pool::MaxPool2dConfig;
 use burn::nn::{BatchNormConfig, LinearConfig, PaddingConfig2d};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::activation::relu;
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use burn::tensor::{Device, Distribution, Tensor};
 
 use super::decoder::median;
@@ -59,10 +59,8 @@ enum Op {
     Conv3(usize, usize, usize),
     /// 1×1 convolution: (in, out, size).
     Conv1(usize, usize, usize),
-    /// BatchNorm in training mode: (channels, size).
+    /// BatchNorm in training mode, then ReLU: (channels, size).
     Norm(usize, usize),
-    /// ReLU: (channels, size).
-    Relu(usize, usize),
     /// 2×2 max pooling of (channels, size).
     Pool(usize, usize),
     /// Bilinear ×2 upsampling of (channels, size).
@@ -80,8 +78,7 @@ impl Op {
         match self {
             Op::Conv3(..) => "conv 3×3",
             Op::Conv1(..) => "conv 1×1",
-            Op::Norm(..) => "BatchNorm (train)",
-            Op::Relu(..) => "ReLU",
+            Op::Norm(..) => "BatchNorm (train) + ReLU",
             Op::Pool(..) => "max pool 2×2",
             Op::Up(..) => "bilinear upsample ×2",
             Op::UpT(..) => "transposed conv 2×2 ×2",
@@ -99,7 +96,6 @@ fn ops_of(cfg: &ModelConfig) -> Vec<Op> {
         for (a, b) in [(i, o), (o, o)] {
             ops.push(Op::Conv3(a, b, s));
             ops.push(Op::Norm(b, s));
-            ops.push(Op::Relu(b, s));
         }
     };
     let mut size = SIZE;
@@ -143,15 +139,11 @@ fn time_op(op: &Op, device: &Device) -> (f64, f64) {
         Op::Conv3(i, o, s) | Op::Conv1(i, o, s) => {
             let k = if matches!(op, Op::Conv3(..)) { 3 } else { 1 };
             let (m, x) = (conv(i, o, k), input(i, s, device));
-            Box::new(move || m.forward(x.clone()).sum())
+            Box::new(move || kernels::conv3x3(&m, x.clone()).sum())
         }
         Op::Norm(c, s) => {
             let (m, x) = (BatchNormConfig::new(c).init(device), input(c, s, device));
-            Box::new(move || m.forward(x.clone()).sum())
-        }
-        Op::Relu(c, s) => {
-            let x = input(c, s, device);
-            Box::new(move || relu(x.clone()).sum())
+            Box::new(move || kernels::bn_relu(&m, x.clone()).sum())
         }
         Op::Pool(c, s) => {
             let m = MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init();
@@ -160,15 +152,7 @@ fn time_op(op: &Op, device: &Device) -> (f64, f64) {
         }
         Op::Up(c, s) => {
             let x = input(c, s, device);
-            Box::new(move || {
-                interpolate(
-                    x.clone(),
-                    InterpolateOptions::new(InterpolateMode::Bilinear)
-                        .with_align_corners(false)
-                        .with_output_size([2 * s, 2 * s]),
-                )
-                .sum()
-            })
+            Box::new(move || kernels::upsample(x.clone(), [2 * s, 2 * s]).sum())
         }
         Op::UpT(i, o, s) => {
             let m = ConvTranspose2dConfig::new([i, o], [2, 2])

@@ -12,6 +12,7 @@ pub mod data;
 pub mod decompose;
 pub mod evaluate;
 pub mod export;
+pub mod kernels;
 pub mod loss;
 pub mod model;
 pub mod refine;

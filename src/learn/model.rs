@@ -9,11 +9,10 @@ use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfi
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::kernels;
 use crate::decoder::DecoderInput;
 use crate::error::{Error, Result};
 use crate::physics::camera::N_CAMERA_PARAMS;
@@ -219,8 +218,8 @@ impl DoubleConv {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.norm1.forward(self.conv1.forward(x)));
-        relu(self.norm2.forward(self.conv2.forward(x)))
+        let x = kernels::bn_relu(&self.norm1, kernels::conv3x3(&self.conv1, x));
+        kernels::bn_relu(&self.norm2, kernels::conv3x3(&self.conv2, x))
     }
 }
 
@@ -336,12 +335,7 @@ impl UNet {
             let [_, _, sh, sw] = skip.dims();
             let upsampled = match self.upsample.get(i) {
                 Some(t) => t.forward(h),
-                None => interpolate(
-                    h,
-                    InterpolateOptions::new(InterpolateMode::Bilinear)
-                        .with_align_corners(false)
-                        .with_output_size([sh, sw]),
-                ),
+                None => kernels::upsample(h, [sh, sw]),
             };
             h = block.forward(Tensor::cat(vec![upsampled, skip], 1));
         }

@@ -1,0 +1,257 @@
+//! The direct 3×3 convolution for x86-64 CPUs with AVX-512: no im2col matrix and no GEMM
+//! packing. Each input plane is copied once into a zero-bordered plane `(h+2)·(w+2)` wide, so
+//! an output at flat position `p = y·(w+2) + x` reads tap (ky, kx) at `p + ky·(w+2) + kx`: the
+//! two border columns of each output row are computed and thrown away. A block of 8 output
+//! channels × 32 positions stays in 16 vector registers while the input channels and taps
+//! stream past; the weight gradient keeps 8 channels × 3 taps of one kernel row in registers.
+//! Every output is summed in a fixed order, so results do not depend on the thread count.
+
+use std::arch::x86_64::*;
+
+use rayon::prelude::*;
+
+use super::conv::Dims;
+
+/// Output channels per register block.
+const OB: usize = 8;
+/// Positions per tile: two 16-lane vectors.
+const T: usize = 32;
+
+/// Whether this CPU runs the direct kernels.
+pub fn available() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+}
+
+/// The padded geometry of one image.
+#[derive(Clone, Copy)]
+struct Geo {
+    h: usize,
+    w: usize,
+    /// Padded row width, w + 2.
+    wp: usize,
+    /// Output positions computed per plane: h·wp rounded up to whole tiles.
+    len: usize,
+    /// Length of one padded input plane: every tap of every tile reads inside it.
+    stride: usize,
+    /// Flat offset of each tap (ky, kx).
+    off: [usize; 9],
+}
+
+impl Geo {
+    fn new(h: usize, w: usize) -> Self {
+        let wp = w + 2;
+        let len = (h * wp).div_ceil(T) * T;
+        let off = std::array::from_fn(|tap| (tap / 3) * wp + tap % 3);
+        Geo {
+            h,
+            w,
+            wp,
+            len,
+            stride: len + 2 * wp + 2,
+            off,
+        }
+    }
+}
+
+/// `planes` (c × h·w) into `out` (c × stride), each framed by zeros.
+fn pad(planes: &[f32], c: usize, g: &Geo, out: &mut [f32]) {
+    out.fill(0.0);
+    for ch in 0..c {
+        let src = &planes[ch * g.h * g.w..(ch + 1) * g.h * g.w];
+        let dst = &mut out[ch * g.stride..(ch + 1) * g.stride];
+        for y in 0..g.h {
+            let at = (y + 1) * g.wp + 1;
+            dst[at..at + g.w].copy_from_slice(&src[y * g.w..(y + 1) * g.w]);
+        }
+    }
+}
+
+/// Weights as `[block][c_in][tap][OB]`, zero for output channels past `n_out`.
+fn pack(n_out: usize, n_in: usize, get: impl Fn(usize, usize, usize) -> f32) -> Vec<f32> {
+    let blocks = n_out.div_ceil(OB);
+    let mut packed = vec![0.0f32; blocks * n_in * 9 * OB];
+    for o in 0..n_out {
+        for c in 0..n_in {
+            for tap in 0..9 {
+                packed[((o / OB * n_in + c) * 9 + tap) * OB + o % OB] = get(o, c, tap);
+            }
+        }
+    }
+    packed
+}
+
+/// `out[o·len + p] = Σ_c Σ_tap w[(c·9 + tap)·OB + o] · xpad[c·stride + p + off[tap]]` for
+/// o < OB and p < len.
+///
+/// # Safety
+/// AVX-512F must be available; `xpad` holds `c_in · stride` values, `w` `c_in · 9 · OB`, `out`
+/// `OB · len`.
+#[target_feature(enable = "avx512f")]
+unsafe fn block(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+    debug_assert!(xpad.len() >= c_in * g.stride && w.len() >= c_in * 9 * OB);
+    debug_assert!(out.len() >= OB * g.len);
+    let (xp, wp, op) = (xpad.as_ptr(), w.as_ptr(), out.as_mut_ptr());
+    let mut t = 0;
+    while t < g.len {
+        let mut acc = [_mm512_setzero_ps(); 2 * OB];
+        for c in 0..c_in {
+            // SAFETY (all loads below): p + off ≤ len - 1 + 2·wp + 2 < stride, per plane.
+            let xc = unsafe { xp.add(c * g.stride + t) };
+            let wc = unsafe { wp.add(c * 9 * OB) };
+            for tap in 0..9 {
+                let (x0, x1) = unsafe {
+                    (
+                        _mm512_loadu_ps(xc.add(g.off[tap])),
+                        _mm512_loadu_ps(xc.add(g.off[tap] + 16)),
+                    )
+                };
+                for o in 0..OB {
+                    let wv = _mm512_set1_ps(unsafe { *wc.add(tap * OB + o) });
+                    acc[2 * o] = _mm512_fmadd_ps(wv, x0, acc[2 * o]);
+                    acc[2 * o + 1] = _mm512_fmadd_ps(wv, x1, acc[2 * o + 1]);
+                }
+            }
+        }
+        for o in 0..OB {
+            unsafe {
+                _mm512_storeu_ps(op.add(o * g.len + t), acc[2 * o]);
+                _mm512_storeu_ps(op.add(o * g.len + t + 16), acc[2 * o + 1]);
+            }
+        }
+        t += T;
+    }
+}
+
+/// The correlation of `input` (batch × n_in × h·w) with packed weights (`pack`) into
+/// batch × n_out × h·w, plus `bias` per output channel.
+fn correlate(
+    input: &[f32],
+    n_in: usize,
+    n_out: usize,
+    d: &Dims,
+    w: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
+    let (g, hw) = (Geo::new(d.h, d.w), d.h * d.w);
+    let mut padded = vec![0.0f32; d.batch * n_in * g.stride];
+    padded
+        .par_chunks_mut(n_in * g.stride)
+        .zip(input.par_chunks(n_in * hw))
+        .for_each(|(dst, src)| pad(src, n_in, &g, dst));
+    let mut y = vec![0.0f32; d.batch * n_out * hw];
+    y.par_chunks_mut(n_out * hw)
+        .zip(padded.par_chunks(n_in * g.stride))
+        .for_each(|(yb, xb)| {
+            yb.par_chunks_mut(OB * hw)
+                .enumerate()
+                .for_each(|(ob, yblock)| {
+                    let mut out = vec![0.0f32; OB * g.len];
+                    let wb = &w[ob * n_in * 9 * OB..(ob + 1) * n_in * 9 * OB];
+                    // SAFETY: `available()` was checked by the caller; sizes as `block` needs.
+                    unsafe { block(xb, n_in, &g, wb, &mut out) };
+                    for (o, plane) in yblock.chunks_mut(hw).enumerate() {
+                        let b = bias.map_or(0.0, |b| b[ob * OB + o]);
+                        let src = &out[o * g.len..];
+                        for y in 0..g.h {
+                            let row = &src[y * g.wp..y * g.wp + g.w];
+                            for (dst, v) in plane[y * g.w..(y + 1) * g.w].iter_mut().zip(row) {
+                                *dst = v + b;
+                            }
+                        }
+                    }
+                });
+        });
+    y
+}
+
+/// `y = conv(x, weight) + bias`. The caller checks `available()`.
+pub fn forward(d: &Dims, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    let k = d.c_in * 9;
+    let w = pack(d.c_out, d.c_in, |o, c, tap| weight[o * k + c * 9 + tap]);
+    correlate(x, d.c_in, d.c_out, d, &w, bias)
+}
+
+/// The input gradient: `dy` correlated with the flipped, transposed kernel.
+pub fn input_grad(d: &Dims, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    let k = d.c_in * 9;
+    let w = pack(d.c_in, d.c_out, |c, o, tap| weight[o * k + c * 9 + 8 - tap]);
+    correlate(dy, d.c_out, d.c_in, d, &w, None)
+}
+
+/// `dw[(o·c_in + c)·9 + ky·3 + kx] += Σ_p dyp[o·len + p] · xpad[c·stride + p + off]` for
+/// o < OB (rows of `dyp`, zero at thrown-away positions).
+///
+/// # Safety
+/// AVX-512F must be available; `dyp` holds `OB · len` values, `xpad` `c_in · stride`, `dw`
+/// `OB · c_in · 9`.
+#[target_feature(enable = "avx512f")]
+unsafe fn weight_block(dyp: &[f32], xpad: &[f32], c_in: usize, g: &Geo, dw: &mut [f32]) {
+    debug_assert!(dyp.len() >= OB * g.len && xpad.len() >= c_in * g.stride);
+    debug_assert!(dw.len() >= OB * c_in * 9);
+    let (dp, xp) = (dyp.as_ptr(), xpad.as_ptr());
+    for c in 0..c_in {
+        for ky in 0..3 {
+            let mut acc = [_mm512_setzero_ps(); 3 * OB];
+            let mut t = 0;
+            while t < g.len {
+                // SAFETY: t + 15 < len for dyp's rows; t + 15 + 2·wp + 2 < stride for xpad.
+                let xs: [__m512; 3] = std::array::from_fn(|kx| unsafe {
+                    _mm512_loadu_ps(xp.add(c * g.stride + t + ky * g.wp + kx))
+                });
+                for o in 0..OB {
+                    let dv = unsafe { _mm512_loadu_ps(dp.add(o * g.len + t)) };
+                    for kx in 0..3 {
+                        acc[3 * o + kx] = _mm512_fmadd_ps(dv, xs[kx], acc[3 * o + kx]);
+                    }
+                }
+                t += 16;
+            }
+            for o in 0..OB {
+                for kx in 0..3 {
+                    dw[(o * c_in + c) * 9 + ky * 3 + kx] += _mm512_reduce_add_ps(acc[3 * o + kx]);
+                }
+            }
+        }
+    }
+}
+
+/// The weight gradient, summed over images in fixed chunks and then in chunk order.
+pub fn weight_grad(d: &Dims, x: &[f32], dy: &[f32], chunk: usize) -> Vec<f32> {
+    let (g, hw) = (Geo::new(d.h, d.w), d.h * d.w);
+    let blocks = d.c_out.div_ceil(OB);
+    let per_block = OB * d.c_in * 9;
+    let partials: Vec<Vec<f32>> = x
+        .par_chunks(chunk * d.c_in * hw)
+        .zip(dy.par_chunks(chunk * d.c_out * hw))
+        .map(|(xs, dys)| {
+            let mut dw = vec![0.0f32; blocks * per_block];
+            let mut xpad = vec![0.0f32; d.c_in * g.stride];
+            let mut dyp = vec![0.0f32; blocks * OB * g.len];
+            for (xb, dyb) in xs.chunks(d.c_in * hw).zip(dys.chunks(d.c_out * hw)) {
+                pad(xb, d.c_in, &g, &mut xpad);
+                for (o, plane) in dyb.chunks(hw).enumerate() {
+                    let row = &mut dyp[o * g.len..(o + 1) * g.len];
+                    for y in 0..g.h {
+                        row[y * g.wp..y * g.wp + g.w]
+                            .copy_from_slice(&plane[y * g.w..(y + 1) * g.w]);
+                    }
+                }
+                for (b, dwb) in dw.chunks_mut(per_block).enumerate() {
+                    let rows = &dyp[b * OB * g.len..(b + 1) * OB * g.len];
+                    // SAFETY: `available()` was checked by the caller; sizes as required.
+                    unsafe { weight_block(rows, &xpad, d.c_in, &g, dwb) };
+                }
+            }
+            dw
+        })
+        .collect();
+    let mut parts = partials.into_iter();
+    let mut dw = parts
+        .next()
+        .unwrap_or_else(|| vec![0.0; blocks * per_block]);
+    for p in parts {
+        dw.iter_mut().zip(&p).for_each(|(a, b)| *a += b);
+    }
+    dw.truncate(d.c_out * d.c_in * 9);
+    dw
+}

@@ -1,0 +1,398 @@
+//! The encoder's hot operations on burn-flex through our own kernels: the 3×3 convolution
+//! (`conv`, `direct`) and training-mode BatchNorm + ReLU (`norm`). burn-flex's `conv2d` and
+//! burn's generic backward passes are 2–5× slower than PyTorch's on this model's shapes (README
+//! "Where the time goes"). A burn backend extension (`KernelBackend`) runs each forward on flex
+//! and registers a hand-written backward with autodiff; every other device, and any layer the
+//! kernels do not cover (not 3×3 / stride 1 / padding 1, not f32), goes through burn's own
+//! module. The modules' parameters are burn's own, so checkpoints and exports do not change.
+
+pub mod conv;
+#[cfg(target_arch = "x86_64")]
+mod direct;
+pub mod norm;
+pub mod upsample;
+
+use burn::backend::AutodiffBackend;
+use burn::backend::autodiff::Autodiff;
+use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::ops::FloatTensorOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
+use burn::nn::conv::Conv2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
+use burn::tensor::{DType, Device, Tensor, TensorData};
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use conv::Dims;
+
+/// The extension: `y = conv3x3(x, weight) + bias` (stride 1, zero padding 1, one group).
+#[backend_extension(Flex, Autodiff)]
+pub trait KernelBackend: Backend {
+    fn conv3x3(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// Training-mode BatchNorm then ReLU: (output, batch mean, biased batch variance).
+    fn bn_relu(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        eps: f64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+
+    /// Bilinear upsampling to exactly twice the height and width (half-pixel centres).
+    fn upsample2x(x: FloatTensor<Self>) -> FloatTensor<Self>;
+}
+
+fn dims(x: &FloatTensor<Flex>, weight: &FloatTensor<Flex>) -> Dims {
+    let (xs, ws) = (x.shape(), weight.shape());
+    Dims {
+        batch: xs[0],
+        c_in: xs[1],
+        c_out: ws[0],
+        h: xs[2],
+        w: xs[3],
+    }
+}
+
+fn flex_tensor(data: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+    Flex::float_from_data(TensorData::new(data, shape), &Default::default())
+}
+
+fn flex_forward(
+    x: &FloatTensor<Flex>,
+    weight: &FloatTensor<Flex>,
+    bias: &FloatTensor<Flex>,
+) -> FloatTensor<Flex> {
+    let d = dims(x, weight);
+    let (x, w, b) = (
+        x.to_contiguous(),
+        weight.to_contiguous(),
+        bias.to_contiguous(),
+    );
+    let y = conv::forward(&d, x.storage(), w.storage(), Some(b.storage()));
+    flex_tensor(y, vec![d.batch, d.c_out, d.h, d.w])
+}
+
+fn norm_shape(x: &FloatTensor<Flex>) -> norm::Shape {
+    let s = x.shape();
+    norm::Shape {
+        batch: s[0],
+        channels: s[1],
+        hw: s[2] * s[3],
+    }
+}
+
+type Triple = (FloatTensor<Flex>, FloatTensor<Flex>, FloatTensor<Flex>);
+
+fn flex_bn_relu(
+    x: &FloatTensor<Flex>,
+    gamma: &FloatTensor<Flex>,
+    beta: &FloatTensor<Flex>,
+    eps: f64,
+) -> Triple {
+    let s = norm_shape(x);
+    let (xc, g, b) = (
+        x.to_contiguous(),
+        gamma.to_contiguous(),
+        beta.to_contiguous(),
+    );
+    let (y, mean, var) = norm::forward(&s, xc.storage(), g.storage(), b.storage(), eps);
+    (
+        flex_tensor(y, x.shape().dims::<4>().to_vec()),
+        flex_tensor(mean, vec![s.channels]),
+        flex_tensor(var, vec![s.channels]),
+    )
+}
+
+fn flex_upsample(x: &FloatTensor<Flex>) -> FloatTensor<Flex> {
+    let [b, c, h, w] = x.shape().dims::<4>();
+    let xc = x.to_contiguous();
+    flex_tensor(
+        upsample::forward(b * c, h, w, xc.storage()),
+        vec![b, c, 2 * h, 2 * w],
+    )
+}
+
+#[derive(Debug)]
+struct UpsampleGrad;
+
+impl Backward<Flex, 1> for UpsampleGrad {
+    /// The input's shape.
+    type State = [usize; 4];
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let [b, c, h, w] = ops.state;
+        if let Some(node) = node {
+            let dx = upsample::backward(b * c, h, w, dy.storage());
+            grads.register::<Flex>(node.id, flex_tensor(dx, vec![b, c, h, w]));
+        }
+    }
+}
+
+impl KernelBackend for Flex {
+    fn conv3x3(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        flex_forward(&x, &weight, &bias)
+    }
+
+    fn bn_relu(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        eps: f64,
+    ) -> Triple {
+        flex_bn_relu(&x, &gamma, &beta, eps)
+    }
+
+    fn upsample2x(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        flex_upsample(&x)
+    }
+}
+
+#[derive(Debug)]
+struct BnReluGrad {
+    eps: f64,
+}
+
+impl Backward<Flex, 3> for BnReluGrad {
+    /// (x, y, γ, mean, var).
+    type State = (
+        FloatTensor<Flex>,
+        FloatTensor<Flex>,
+        FloatTensor<Flex>,
+        FloatTensor<Flex>,
+        FloatTensor<Flex>,
+    );
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_g, node_b] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let (x, y, g, mean, var) = ops.state;
+        let s = norm_shape(&x);
+        let shape = x.shape().dims::<4>().to_vec();
+        let [x, y, g, mean, var] = [x, y, g, mean, var].map(|t| t.to_contiguous());
+        let (dx, dg, db) = norm::backward(
+            &s,
+            x.storage(),
+            y.storage(),
+            g.storage(),
+            mean.storage(),
+            var.storage(),
+            self.eps,
+            dy.storage(),
+        );
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, flex_tensor(dx, shape));
+        }
+        if let Some(node) = node_g {
+            grads.register::<Flex>(node.id, flex_tensor(dg, vec![s.channels]));
+        }
+        if let Some(node) = node_b {
+            grads.register::<Flex>(node.id, flex_tensor(db, vec![s.channels]));
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Conv3x3Grad;
+
+impl Backward<Flex, 3> for Conv3x3Grad {
+    type State = (FloatTensor<Flex>, FloatTensor<Flex>);
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let (x, w) = ops.state;
+        let d = dims(&x, &w);
+        let (x, w) = (x.to_contiguous(), w.to_contiguous());
+        let (dx, dw, db) =
+            conv::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, flex_tensor(dx, vec![d.batch, d.c_in, d.h, d.w]));
+        }
+        if let Some(node) = node_w {
+            grads.register::<Flex>(node.id, flex_tensor(dw, vec![d.c_out, d.c_in, 3, 3]));
+        }
+        if let Some(node) = node_b {
+            grads.register::<Flex>(node.id, flex_tensor(db, vec![d.c_out]));
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> KernelBackend for Autodiff<Flex, C> {
+    fn conv3x3(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let parents = [x.node(), weight.node(), bias.node()];
+        let y = flex_forward(x.primitive(), weight.primitive(), bias.primitive());
+        match Conv3x3Grad.prepare::<C>(parents).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep.finish((x.into_primitive(), weight.into_primitive()), y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
+    }
+
+    fn bn_relu(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        eps: f64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let parents = [x.node(), gamma.node(), beta.node()];
+        let (y, mean, var) = flex_bn_relu(x.primitive(), gamma.primitive(), beta.primitive(), eps);
+        let stats = (
+            Self::from_inner(mean.clone()),
+            Self::from_inner(var.clone()),
+        );
+        let y = match (BnReluGrad { eps })
+            .prepare::<C>(parents)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let state = (
+                    x.into_primitive(),
+                    y.clone(),
+                    gamma.into_primitive(),
+                    mean,
+                    var,
+                );
+                prep.finish(state, y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        };
+        (y, stats.0, stats.1)
+    }
+
+    fn upsample2x(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        let y = flex_upsample(x.primitive());
+        let shape = x.primitive().shape().dims::<4>();
+        match UpsampleGrad
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(shape, y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
+    }
+}
+
+/// Set `BIOFACENET_KERNELS=burn` to run burn's own operations instead (to compare).
+pub const ENV: &str = "BIOFACENET_KERNELS";
+
+/// 0: not read yet; 1: on; 2: off.
+static STATE: AtomicU8 = AtomicU8::new(0);
+
+/// Whether our kernels are on: unless `BIOFACENET_KERNELS=burn` or `set_enabled(false)`.
+pub fn enabled() -> bool {
+    match STATE.load(Ordering::Relaxed) {
+        0 => {
+            let on = std::env::var(ENV).map_or(true, |v| v != "burn");
+            set_enabled(on);
+            on
+        }
+        s => s == 1,
+    }
+}
+
+/// Turns our kernels on or off for the whole process (the benchmarks compare both).
+pub fn set_enabled(on: bool) {
+    STATE.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// Whether tensors on `device` take our kernels.
+fn on_flex(device: &Device) -> bool {
+    enabled() && device.clone().inner() == Device::flex()
+}
+
+/// Whether `conv` on `x` can take the fast path.
+fn fast(conv: &Conv2d, x: &Tensor<4>) -> bool {
+    let same = matches!(conv.padding, PaddingConfig2d::Same)
+        || matches!(conv.padding, PaddingConfig2d::Explicit(1, 1, 1, 1));
+    conv.kernel_size == [3, 3]
+        && conv.stride == [1, 1]
+        && conv.dilation == [1, 1]
+        && conv.groups == 1
+        && same
+        && x.dtype() == DType::F32
+        && on_flex(&x.device())
+}
+
+/// `conv.forward(x)`, through the kernel where it applies.
+pub fn conv3x3(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    if !fast(conv, &x) {
+        return conv.forward(x);
+    }
+    let weight = conv.weight.val();
+    let bias = match &conv.bias {
+        Some(b) => b.val(),
+        None => Tensor::zeros([weight.dims()[0]], &x.device()),
+    };
+    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::conv3x3(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+    ))
+}
+
+/// `relu(norm.forward(x))`, through the fused kernel in training on flex.
+pub fn bn_relu(norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let train = device.is_autodiff() && norm.training.is_enabled();
+    if !(train && x.dtype() == DType::F32 && on_flex(&device)) {
+        return burn::tensor::activation::relu(norm.forward(x));
+    }
+    let (y, mean, var) = <burn::backend::Dispatch as KernelBackend>::bn_relu(
+        x.into_dispatch(),
+        norm.gamma.val().into_dispatch(),
+        norm.beta.val().into_dispatch(),
+        norm.epsilon,
+    );
+    let (mean, var) = (
+        Tensor::<1>::from_dispatch(mean),
+        Tensor::<1>::from_dispatch(var),
+    );
+    // The running statistics, as burn's `BatchNorm::forward` keeps them.
+    let m = norm.momentum;
+    let running = |state: &burn::module::RunningState<Tensor<1>>, batch: Tensor<1>| {
+        let old = state.value_sync().to_device(&device);
+        state.update(
+            old.mul_scalar(1.0 - m)
+                .add(batch.detach().mul_scalar(m))
+                .detach(),
+        );
+    };
+    running(&norm.running_mean, mean);
+    running(&norm.running_var, var);
+    Tensor::from_dispatch(y)
+}
+
+/// Bilinear upsampling of `x` to `[h, w]` (half-pixel centres), through the kernel when that is
+/// exactly twice its size on flex.
+pub fn upsample(x: Tensor<4>, size: [usize; 2]) -> Tensor<4> {
+    let [_, _, h, w] = x.dims();
+    if !(size == [2 * h, 2 * w] && x.dtype() == DType::F32 && on_flex(&x.device())) {
+        use burn::tensor::module::interpolate;
+        use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+        let options = InterpolateOptions::new(InterpolateMode::Bilinear)
+            .with_align_corners(false)
+            .with_output_size(size);
+        return interpolate(x, options);
+    }
+    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::upsample2x(
+        x.into_dispatch(),
+    ))
+}
