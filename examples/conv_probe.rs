@@ -84,7 +84,7 @@ fn main() {
         let gflop = 2.0 * 16.0 * (s * s * i * o * 9) as f64 / 1e9;
         let (cf, cb) = time(|| conv.forward(x.clone()).sum());
         let (sf, sb) = time(|| shifted_matmul(x.clone(), w.clone()).sum());
-        let (kf, kb) = time(|| kernels::conv3x3(&conv, x.clone()).sum());
+        let (kf, kb) = time(|| kernels::conv2d(&conv, x.clone()).sum());
         println!(
             "| {i} → {o} @ {s}² | {gflop:.3} | {cf:.1} / {cb:.1} | {:.1} | {sf:.1} / {sb:.1} | {diff:.1e} | {kf:.1} / {kb:.1} | {:.1} |",
             gflop / cf * 1e3,

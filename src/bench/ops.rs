@@ -139,7 +139,7 @@ fn time_op(op: &Op, device: &Device) -> (f64, f64) {
         Op::Conv3(i, o, s) | Op::Conv1(i, o, s) => {
             let k = if matches!(op, Op::Conv3(..)) { 3 } else { 1 };
             let (m, x) = (conv(i, o, k), input(i, s, device));
-            Box::new(move || kernels::conv3x3(&m, x.clone()).sum())
+            Box::new(move || kernels::conv2d(&m, x.clone()).sum())
         }
         Op::Norm(c, s) => {
             let (m, x) = (BatchNormConfig::new(c).init(device), input(c, s, device));

@@ -218,8 +218,8 @@ impl DoubleConv {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = kernels::bn_relu(&self.norm1, kernels::conv3x3(&self.conv1, x));
-        kernels::bn_relu(&self.norm2, kernels::conv3x3(&self.conv2, x))
+        let x = kernels::bn_relu(&self.norm1, kernels::conv2d(&self.conv1, x));
+        kernels::bn_relu(&self.norm2, kernels::conv2d(&self.conv2, x))
     }
 }
 
@@ -253,7 +253,7 @@ impl PixelBranch {
     pub fn forward(&self, x: Tensor<4>, cond: Option<Tensor<2>>) -> Tensor<4> {
         // Optical density, floored where the input is black (masked pixels): bounded inputs.
         let od = x.clamp_min(1e-4).log().neg();
-        let mut h = self.conv1.forward(od);
+        let mut h = kernels::conv2d(&self.conv1, od);
         if let (Some(film), Some(cond)) = (&self.film, cond) {
             let [n, p, _, _] = h.dims();
             let code = film.forward(cond);
@@ -261,8 +261,8 @@ impl PixelBranch {
             let beta = code.narrow(1, p, p).reshape([n, p, 1, 1]);
             h = h.clone() + h * gamma + beta;
         }
-        let h = relu(self.conv2.forward(relu(h)));
-        self.conv3.forward(h)
+        let h = relu(kernels::conv2d(&self.conv2, relu(h)));
+        kernels::conv2d(&self.conv3, h)
     }
 }
 
@@ -339,7 +339,7 @@ impl UNet {
             };
             h = block.forward(Tensor::cat(vec![upsampled, skip], 1));
         }
-        let mut maps = self.out.forward(h);
+        let mut maps = kernels::conv2d(&self.out, h);
         let light_logits = self.light.as_ref().map(|head| head.forward(pooled.clone()));
         let camera_logits = self.camera.as_ref().map(|head| head.forward(pooled));
         if let (Some(branch), Some(x)) = (&self.pixel, pixel_input) {

@@ -41,14 +41,14 @@ impl Dims {
 const SMALL_IMAGE: usize = 64;
 
 /// Images per parallel task: fixed by the batch alone, so sums never depend on the machine.
-const CHUNK: usize = 2;
+pub(super) const CHUNK: usize = 2;
 
 /// A strided read-only matrix view: element (i, j) at `data[i·rs + j·cs]`.
 #[derive(Clone, Copy)]
-struct View<'a> {
-    data: &'a [f32],
-    rs: usize,
-    cs: usize,
+pub(super) struct View<'a> {
+    pub(super) data: &'a [f32],
+    pub(super) rs: usize,
+    pub(super) cs: usize,
 }
 
 impl View<'_> {
@@ -58,7 +58,15 @@ impl View<'_> {
 }
 
 /// Row-major `c[m×n] = (accumulate ? c : 0) + a[m×k] · b[k×n]`, on one thread.
-fn matmul(c: &mut [f32], accumulate: bool, a: View, b: View, m: usize, n: usize, k: usize) {
+pub(super) fn matmul(
+    c: &mut [f32],
+    accumulate: bool,
+    a: View,
+    b: View,
+    m: usize,
+    n: usize,
+    k: usize,
+) {
     assert!(
         c.len() >= m * n && a.fits(m, k) && b.fits(k, n),
         "matmul: views out of bounds"

@@ -10,6 +10,7 @@ pub mod conv;
 #[cfg(target_arch = "x86_64")]
 mod direct;
 pub mod norm;
+pub mod pointwise;
 pub mod upsample;
 
 use burn::backend::AutodiffBackend;
@@ -28,10 +29,12 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use conv::Dims;
 
-/// The extension: `y = conv3x3(x, weight) + bias` (stride 1, zero padding 1, one group).
+/// The extension's operations.
 #[backend_extension(Flex, Autodiff)]
 pub trait KernelBackend: Backend {
-    fn conv3x3(
+    /// `y = conv(x, weight) + bias`, stride 1, one group: a 3×3 kernel with zero padding 1 or
+    /// a 1×1 kernel (the weight's shape says which).
+    fn conv(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
@@ -64,6 +67,12 @@ fn flex_tensor(data: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
     Flex::float_from_data(TensorData::new(data, shape), &Default::default())
 }
 
+/// Whether `weight` is a 1×1 kernel.
+fn pointwise(weight: &FloatTensor<Flex>) -> bool {
+    let s = weight.shape();
+    s[2] == 1 && s[3] == 1
+}
+
 fn flex_forward(
     x: &FloatTensor<Flex>,
     weight: &FloatTensor<Flex>,
@@ -75,7 +84,11 @@ fn flex_forward(
         weight.to_contiguous(),
         bias.to_contiguous(),
     );
-    let y = conv::forward(&d, x.storage(), w.storage(), Some(b.storage()));
+    let y = if pointwise(&w) {
+        pointwise::forward(&d, x.storage(), w.storage(), Some(b.storage()))
+    } else {
+        conv::forward(&d, x.storage(), w.storage(), Some(b.storage()))
+    };
     flex_tensor(y, vec![d.batch, d.c_out, d.h, d.w])
 }
 
@@ -138,7 +151,7 @@ impl Backward<Flex, 1> for UpsampleGrad {
 }
 
 impl KernelBackend for Flex {
-    fn conv3x3(
+    fn conv(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
@@ -205,9 +218,9 @@ impl Backward<Flex, 3> for BnReluGrad {
 }
 
 #[derive(Debug)]
-struct Conv3x3Grad;
+struct ConvGrad;
 
-impl Backward<Flex, 3> for Conv3x3Grad {
+impl Backward<Flex, 3> for ConvGrad {
     type State = (FloatTensor<Flex>, FloatTensor<Flex>);
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
@@ -216,13 +229,18 @@ impl Backward<Flex, 3> for Conv3x3Grad {
         let (x, w) = ops.state;
         let d = dims(&x, &w);
         let (x, w) = (x.to_contiguous(), w.to_contiguous());
-        let (dx, dw, db) =
-            conv::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
+        let k = if pointwise(&w) { 1 } else { 3 };
+        let backward = if k == 1 {
+            pointwise::backward
+        } else {
+            conv::backward
+        };
+        let (dx, dw, db) = backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
         if let Some(node) = node_x {
             grads.register::<Flex>(node.id, flex_tensor(dx, vec![d.batch, d.c_in, d.h, d.w]));
         }
         if let Some(node) = node_w {
-            grads.register::<Flex>(node.id, flex_tensor(dw, vec![d.c_out, d.c_in, 3, 3]));
+            grads.register::<Flex>(node.id, flex_tensor(dw, vec![d.c_out, d.c_in, k, k]));
         }
         if let Some(node) = node_b {
             grads.register::<Flex>(node.id, flex_tensor(db, vec![d.c_out]));
@@ -231,14 +249,14 @@ impl Backward<Flex, 3> for Conv3x3Grad {
 }
 
 impl<C: CheckpointStrategy> KernelBackend for Autodiff<Flex, C> {
-    fn conv3x3(
+    fn conv(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
         let parents = [x.node(), weight.node(), bias.node()];
         let y = flex_forward(x.primitive(), weight.primitive(), bias.primitive());
-        match Conv3x3Grad.prepare::<C>(parents).compute_bound().stateful() {
+        match ConvGrad.prepare::<C>(parents).compute_bound().stateful() {
             OpsKind::Tracked(prep) => prep.finish((x.into_primitive(), weight.into_primitive()), y),
             OpsKind::UnTracked(prep) => prep.finish(y),
         }
@@ -320,19 +338,23 @@ fn on_flex(device: &Device) -> bool {
 
 /// Whether `conv` on `x` can take the fast path.
 fn fast(conv: &Conv2d, x: &Tensor<4>) -> bool {
-    let same = matches!(conv.padding, PaddingConfig2d::Same)
-        || matches!(conv.padding, PaddingConfig2d::Explicit(1, 1, 1, 1));
-    conv.kernel_size == [3, 3]
+    let pad = match conv.padding {
+        PaddingConfig2d::Same => conv.kernel_size[0] / 2,
+        PaddingConfig2d::Valid => 0,
+        PaddingConfig2d::Explicit(a, b, c, d) if a == b && b == c && c == d => a,
+        PaddingConfig2d::Explicit(..) => usize::MAX,
+    };
+    let shape_ok = matches!((conv.kernel_size, pad), ([3, 3], 1) | ([1, 1], 0));
+    shape_ok
         && conv.stride == [1, 1]
         && conv.dilation == [1, 1]
         && conv.groups == 1
-        && same
         && x.dtype() == DType::F32
         && on_flex(&x.device())
 }
 
 /// `conv.forward(x)`, through the kernel where it applies.
-pub fn conv3x3(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     if !fast(conv, &x) {
         return conv.forward(x);
     }
@@ -341,7 +363,7 @@ pub fn conv3x3(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         Some(b) => b.val(),
         None => Tensor::zeros([weight.dims()[0]], &x.device()),
     };
-    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::conv3x3(
+    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::conv(
         x.into_dispatch(),
         weight.into_dispatch(),
         bias.into_dispatch(),

@@ -27,44 +27,45 @@ impl Shape {
     }
 }
 
-/// Per channel, the sums of `f(index within the channel's values)` over every image.
-#[allow(clippy::needless_range_loop)] // the lane and sum indices run over two arrays
-fn per_channel<const K: usize>(
-    s: &Shape,
-    f: impl Fn(usize, usize) -> [f64; K] + Sync,
-) -> Vec<[f64; K]> {
+/// Per channel, the sum over every image of `plane(channel, offset of that image's plane)`.
+fn per_channel(s: &Shape, plane: impl Fn(usize, usize) -> [f64; 2] + Sync) -> Vec<[f64; 2]> {
     (0..s.channels)
         .into_par_iter()
         .map(|c| {
-            let mut acc = [0.0f64; K];
+            let mut acc = [0.0f64; 2];
             for b in 0..s.batch {
-                let at = (b * s.channels + c) * s.hw;
-                // Sum one plane in f32 lanes of 8 before widening: exact enough for one plane
-                // and several times faster than widening every value.
-                let mut lanes = [[0.0f32; 8]; K];
-                let mut i = 0;
-                while i + 8 <= s.hw {
-                    for l in 0..8 {
-                        let v = f(at + i + l, c);
-                        for k in 0..K {
-                            lanes[k][l] += v[k] as f32;
-                        }
-                    }
-                    i += 8;
-                }
-                for k in 0..K {
-                    acc[k] += lanes[k].iter().map(|v| *v as f64).sum::<f64>();
-                }
-                for j in i..s.hw {
-                    let v = f(at + j, c);
-                    for k in 0..K {
-                        acc[k] += v[k];
-                    }
-                }
+                let v = plane(c, (b * s.channels + c) * s.hw);
+                acc[0] += v[0];
+                acc[1] += v[1];
             }
             acc
         })
         .collect()
+}
+
+/// `Σ f(a_i, b_i, c_i)` over three equal slices, each of the two sums in eight f32 lanes
+/// (one plane's worth: exact enough, and vectorised), then in f64.
+fn lane_sums(a: &[f32], b: &[f32], c: &[f32], f: impl Fn(f32, f32, f32) -> [f32; 2]) -> [f64; 2] {
+    let (mut s0, mut s1) = ([0.0f32; 8], [0.0f32; 8]);
+    let (ca, cb, cc) = (a.chunks_exact(8), b.chunks_exact(8), c.chunks_exact(8));
+    let (ra, rb, rc) = (ca.remainder(), cb.remainder(), cc.remainder());
+    for ((xa, xb), xc) in ca.zip(cb).zip(cc) {
+        for l in 0..8 {
+            let [u, v] = f(xa[l], xb[l], xc[l]);
+            s0[l] += u;
+            s1[l] += v;
+        }
+    }
+    let mut out = [
+        s0.iter().map(|v| *v as f64).sum::<f64>(),
+        s1.iter().map(|v| *v as f64).sum::<f64>(),
+    ];
+    for ((xa, xb), xc) in ra.iter().zip(rb).zip(rc) {
+        let [u, v] = f(*xa, *xb, *xc);
+        out[0] += u as f64;
+        out[1] += v as f64;
+    }
+    out
 }
 
 /// `y = relu(γ·(x - mean)/√(var + ε) + β)`, with the batch mean and biased variance per channel.
@@ -85,9 +86,13 @@ pub fn forward(
     let shift: Vec<f32> = (0..s.channels)
         .map(|c| if s.is_empty() { 0.0 } else { x[c * s.hw] })
         .collect();
-    let sums = per_channel::<2>(s, |i, c| {
-        let v = (x[i] - shift[c]) as f64;
-        [v, v * v]
+    let sums = per_channel(s, |c, at| {
+        let p = &x[at..at + s.hw];
+        let sh = shift[c];
+        lane_sums(p, p, p, |v, _, _| {
+            let d = v - sh;
+            [d, d * d]
+        })
     });
     let mean: Vec<f64> = sums
         .iter()
@@ -151,13 +156,14 @@ pub fn backward(
         .map(|v| (1.0 / (*v as f64 + eps).sqrt()) as f32)
         .collect();
     // ReLU's gate, then BatchNorm's: Σ dz and Σ dz·x̂ per channel.
-    let sums = per_channel::<2>(s, |i, c| {
-        if y[i] > 0.0 {
-            let xhat = (x[i] - mean[c]) * inv[c];
-            [dy[i] as f64, (dy[i] * xhat) as f64]
-        } else {
-            [0.0, 0.0]
-        }
+    let sums = per_channel(s, |c, at| {
+        let r = at..at + s.hw;
+        let mu = mean[c];
+        let [dz, dzx] = lane_sums(&x[r.clone()], &y[r.clone()], &dy[r], |xv, yv, g| {
+            let dz = if yv > 0.0 { g } else { 0.0 };
+            [dz, dz * (xv - mu)]
+        });
+        [dz, dzx * inv[c] as f64]
     });
     let dbeta: Vec<f32> = sums.iter().map(|v| v[0] as f32).collect();
     let dgamma: Vec<f32> = sums.iter().map(|v| v[1] as f32).collect();

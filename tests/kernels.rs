@@ -1,5 +1,6 @@
-//! The encoder's 3×3 convolution kernel (`learn::conv`) against burn's own `Conv2d` on flex:
-//! the same output and the same gradients to the input, the weight and the bias.
+//! Our kernels (`learn::kernels`) against burn's own modules on flex: the 3×3 and 1×1
+//! convolutions, fused BatchNorm + ReLU and ×2 upsampling give the same outputs, gradients and
+//! running statistics.
 
 use biofacenet::learn::kernels;
 use burn::nn::conv::Conv2dConfig;
@@ -12,16 +13,23 @@ fn max_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
 }
 
 #[test]
-fn kernel_matches_burn_conv2d_forward_and_backward() {
+fn convolutions_match_burns_conv2d_forward_and_backward() {
     let device = Device::flex().autodiff();
-    for (b, i, o, h, w) in [(3, 5, 7, 9, 6), (1, 16, 8, 4, 4), (2, 3, 1, 1, 5)] {
-        let layer = Conv2dConfig::new([i, o], [3, 3])
+    let shapes = [
+        (3, 5, 7, 9, 6, 3),
+        (1, 16, 8, 4, 4, 3),
+        (2, 3, 1, 1, 5, 3),
+        (3, 5, 7, 9, 6, 1),
+        (5, 2, 3, 4, 4, 1),
+    ];
+    for (b, i, o, h, w, k) in shapes {
+        let layer = Conv2dConfig::new([i, o], [k, k])
             .with_padding(PaddingConfig2d::Same)
             .init(&device);
         let x = Tensor::<4>::random([b, i, h, w], Distribution::Normal(0.0, 1.0), &device)
             .require_grad();
         let dy = Tensor::<4>::random([b, o, h, w], Distribution::Normal(0.0, 1.0), &device);
-        let ours = kernels::conv3x3(&layer, x.clone());
+        let ours = kernels::conv2d(&layer, x.clone());
         let theirs = layer.forward(x.clone());
         let fwd = max_diff(ours.clone(), theirs.clone());
         assert!(
@@ -53,16 +61,11 @@ fn inference_device_and_other_layers_take_burns_path() {
         .with_padding(PaddingConfig2d::Same)
         .init(&device);
     let x = Tensor::<4>::random([2, 2, 5, 5], Distribution::Normal(0.0, 1.0), &device);
-    assert!(
-        max_diff(
-            kernels::conv3x3(&layer, x.clone()),
-            layer.forward(x.clone())
-        ) < 1e-5
-    );
+    assert!(max_diff(kernels::conv2d(&layer, x.clone()), layer.forward(x.clone())) < 1e-5);
     let stride2 = Conv2dConfig::new([2, 3], [3, 3])
         .with_stride([2, 2])
         .init(&device);
-    assert!(max_diff(kernels::conv3x3(&stride2, x.clone()), stride2.forward(x)) == 0.0);
+    assert!(max_diff(kernels::conv2d(&stride2, x.clone()), stride2.forward(x)) == 0.0);
 }
 
 #[test]
