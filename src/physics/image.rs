@@ -60,48 +60,65 @@ pub fn linear_to_srgb(v: f64) -> f64 {
     }
 }
 
-/// Linear → the 8-bit sRGB code, `round(255 · linear_to_srgb(v))`, without a `powf`: the 255
-/// linear values where the code steps up, each found by bisection on the exact transfer
-/// function, and a 4096-bucket index into them, so the code is the formula's to the last bit.
-pub fn linear_to_srgb8(v: f64) -> u8 {
+/// The 8-bit sRGB encoder: the 255 linear values where the code `round(255 ·
+/// linear_to_srgb(v))` steps up, each found by bisection on the exact transfer function, and a
+/// 4096-bucket index into them. The steepest part of the curve (its linear toe, 12.92 · 255
+/// codes per unit) puts fewer than one step in a bucket, so a code is the bucket's first code
+/// plus one comparison: no `powf`, no loop, and the formula's code to the last bit.
+pub struct Srgb8 {
+    /// `at[c]`: the least linear value whose code is c + 1; `at[255]` = +∞.
+    at: [f64; 256],
+    first: [u8; Srgb8::BUCKETS],
+}
+
+impl Srgb8 {
     const BUCKETS: usize = 4096;
-    struct Steps {
-        at: Vec<f64>,
-        first: Vec<u8>,
-    }
-    static STEPS: std::sync::OnceLock<Steps> = std::sync::OnceLock::new();
-    let s = STEPS.get_or_init(|| {
-        let code = |v: f64| (linear_to_srgb(v) * 255.0).round();
-        let at: Vec<f64> = (1..=255)
-            .map(|c| {
+
+    /// The table, built once per process.
+    pub fn get() -> &'static Srgb8 {
+        static TABLE: std::sync::OnceLock<Srgb8> = std::sync::OnceLock::new();
+        TABLE.get_or_init(|| {
+            let code = |v: f64| (linear_to_srgb(v) * 255.0).round();
+            let mut at = [f64::INFINITY; 256];
+            for (c, slot) in at.iter_mut().take(255).enumerate() {
                 // The least v in [0, 1] (bit patterns of non-negative f64s are ordered) with
-                // code(v) ≥ c.
+                // code(v) ≥ c + 1.
                 let (mut lo, mut hi) = (0u64, 1f64.to_bits());
                 while hi - lo > 1 {
                     let mid = lo + (hi - lo) / 2;
-                    if code(f64::from_bits(mid)) >= c as f64 {
+                    if code(f64::from_bits(mid)) >= (c + 1) as f64 {
                         hi = mid;
                     } else {
                         lo = mid;
                     }
                 }
-                f64::from_bits(hi)
-            })
-            .collect();
-        let first = (0..BUCKETS)
-            .map(|b| at.partition_point(|&t| t <= b as f64 / BUCKETS as f64) as u8)
-            .collect();
-        Steps { at, first }
-    });
-    if v.is_nan() || v <= 0.0 {
-        return 0;
+                *slot = f64::from_bits(hi);
+            }
+            let mut first = [0u8; Self::BUCKETS];
+            for (b, f) in first.iter_mut().enumerate() {
+                *f = at.partition_point(|&t| t <= b as f64 / Self::BUCKETS as f64) as u8;
+            }
+            Srgb8 { at, first }
+        })
     }
-    let bucket = ((v * BUCKETS as f64) as usize).min(BUCKETS - 1);
-    let mut c = s.first[bucket] as usize;
-    while c < 255 && s.at[c] <= v {
-        c += 1;
+
+    /// The 8-bit code of linear `v` (0 for NaN and v ≤ 0, 255 for v ≥ 1).
+    #[inline]
+    pub fn code(&self, v: f64) -> u8 {
+        if v.is_nan() || v <= 0.0 {
+            return 0;
+        }
+        // v in bucket b = ⌊4096 v⌋ lies at or above the bucket's start, so its code is at least
+        // first[b] and, with at most one step inside a bucket, at most first[b] + 1.
+        let b = ((v * Self::BUCKETS as f64) as usize).min(Self::BUCKETS - 1);
+        let c = self.first[b];
+        c + (v >= self.at[c as usize]) as u8
     }
-    c as u8
+}
+
+/// Linear → the 8-bit sRGB code, `round(255 · linear_to_srgb(v))` ([`Srgb8`]).
+pub fn linear_to_srgb8(v: f64) -> u8 {
+    Srgb8::get().code(v)
 }
 
 #[cfg(test)]
@@ -148,6 +165,15 @@ mod tests {
             }
         }
         assert_eq!(linear_to_srgb8(f64::NAN), 0);
+        // The premise of the one comparison: no bucket holds two steps.
+        let t = Srgb8::get();
+        for b in 0..Srgb8::BUCKETS {
+            let end = (b + 1) as f64 / Srgb8::BUCKETS as f64;
+            let c = t.first[b] as usize;
+            if c < 254 {
+                assert!(t.at[c + 1] >= end, "bucket {b} holds two steps");
+            }
+        }
     }
 
     #[test]

@@ -95,6 +95,7 @@ pub fn in_canonical_opening(u: f64, v: f64) -> bool {
 }
 
 /// Unit length, or +z where the vector is zero (a vertex of degenerate triangles only).
+#[inline]
 pub fn normalize(v: [f64; 3]) -> [f64; 3] {
     let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     if l > 1e-300 && l.is_finite() {

@@ -126,11 +126,11 @@ impl Renderer<'_> {
     /// Shade `fragments`: per sample, UV and normal from the barycentrics, `albedo(u, v)` (None
     /// where the UV map has no skin), times `sh`'s shading of the normal; the samples of each
     /// pixel averaged. Background where nothing is hit.
-    pub fn shade(
+    pub fn shade<A: Fn(f64, f64) -> Option<[f64; 3]> + ?Sized>(
         &self,
         (frag, normals): &(Fragments, Vec<[f64; 3]>),
         sh: &Coefficients,
-        albedo: &dyn Fn(f64, f64) -> Option<[f64; 3]>,
+        albedo: &A,
     ) -> Frame {
         let k = sh::deca_constants();
         let s = self.supersample.max(1);
@@ -166,14 +166,15 @@ impl Renderer<'_> {
 
     /// One sample's colour and whether it is skin that faces the camera.
     #[allow(clippy::too_many_arguments)] // the shading pass's inputs, each used once
-    fn sample(
+    #[inline]
+    fn sample<A: Fn(f64, f64) -> Option<[f64; 3]> + ?Sized>(
         &self,
         frag: &Fragments,
         normals: &[[f64; 3]],
         q: usize,
         sh: &Coefficients,
         k: &[f64; 9],
-        albedo: &dyn Fn(f64, f64) -> Option<[f64; 3]>,
+        albedo: &A,
         background: [f64; 3],
     ) -> ([f64; 3], bool) {
         let t = frag.tri[q];

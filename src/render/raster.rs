@@ -89,10 +89,15 @@ pub fn rasterize(
         // Edge i is opposite corner i.
         let edges = [(p[1], p[2]), (p[2], p[0]), (p[0], p[1])];
         let owns = edges.map(|(a, b)| owns_boundary(a, b));
+        // `edge` split into its row term and its column term, the same operations in the same
+        // order: the row term once per row.
+        let dy = edges.map(|(a, b)| b.1 - a.1);
         for yi in y0..y1 {
+            let sy = yi as f64 + 0.5;
+            let row = edges.map(|(a, b)| (b.0 - a.0) * (sy - a.1));
             for xi in x0..x1 {
-                let s = (xi as f64 + 0.5, yi as f64 + 0.5);
-                let w = edges.map(|(a, b)| edge(a, b, s));
+                let sx = xi as f64 + 0.5;
+                let w = [0, 1, 2].map(|i| row[i] - dy[i] * (sx - edges[i].0.0));
                 if (0..3).any(|i| w[i] < 0.0 || (w[i] == 0.0 && !owns[i])) {
                     continue;
                 }

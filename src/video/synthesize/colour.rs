@@ -37,25 +37,28 @@ impl Spectral {
     }
 }
 
-/// x^(1/3) for x ≥ 0 to within 4 ulp of `f64::cbrt`, about twice as fast (perf: `cbrt` was
-/// 17 % of a flat 128 px video): the reciprocal cube root from a bit-pattern first guess
-/// (within 3.1 %) and four division-free Newton steps, r ← r·(4 − x·r³)/3, then x·r². Zero,
-/// subnormal and non-finite inputs go to `f64::cbrt`.
+/// x^(1/3) for x ≥ 0 to within 1e-14 relative of `f64::cbrt` (a few tens of ulp, far below
+/// the table's interpolation error), about 3.5× as fast (perf: `cbrt` was 17 % of a flat 128 px
+/// video): a bit-pattern first guess and two Halley steps, y ← y·(y³ + 2x)/(2y³ + x), each
+/// cubing the relative error, one division each.
+/// Zero, subnormal and non-finite inputs go to `f64::cbrt`.
 #[inline]
 pub fn cube_root(x: f64) -> f64 {
     if !(1e-290..1e290).contains(&x) {
         return x.cbrt();
     }
-    let mut r = f64::from_bits(0x553f_09fc_49d9_b000 - x.to_bits() / 3);
-    for _ in 0..4 {
-        r *= (4.0 - x * r * r * r) / 3.0;
+    let mut y = f64::from_bits(0x2a9f_7893_782d_a1ce + x.to_bits() / 3);
+    for _ in 0..2 {
+        let y3 = y * y * y;
+        y *= (y3 + 2.0 * x) / (2.0 * y3 + x);
     }
-    x * r * r
+    y
 }
 
 /// RGB over (fmel, fblood) on cube-root axes spanning [lo, hi] of each.
 pub struct RgbTable {
     pub size: usize,
+    /// Each axis's start and nodes per unit of cube root.
     u_mel: (f64, f64),
     u_blood: (f64, f64),
     values: Vec<[f64; 3]>,
@@ -90,10 +93,11 @@ impl RgbTable {
                 values.push(spec.rgb(node(um, j), b));
             }
         }
+        let per_unit = |(a, b): (f64, f64)| (a, (size - 1) as f64 / (b - a));
         Ok(Self {
             size,
-            u_mel: um,
-            u_blood: ub,
+            u_mel: per_unit(um),
+            u_blood: per_unit(ub),
             values,
         })
     }
@@ -101,8 +105,8 @@ impl RgbTable {
     #[inline]
     pub fn rgb(&self, fmel: f64, fblood: f64) -> [f64; 3] {
         let n = self.size;
-        let pos = |f: f64, (a, b): (f64, f64)| {
-            ((cube_root(f.max(0.0)) - a) / (b - a) * (n - 1) as f64).clamp(0.0, (n - 1) as f64)
+        let pos = |f: f64, (a, per): (f64, f64)| {
+            ((cube_root(f.max(0.0)) - a) * per).clamp(0.0, (n - 1) as f64)
         };
         let (px, py) = (pos(fmel, self.u_mel), pos(fblood, self.u_blood));
         let (x0, y0) = ((px as usize).min(n - 2), (py as usize).min(n - 2));
@@ -139,7 +143,7 @@ mod tests {
     use super::cube_root;
 
     #[test]
-    fn cube_root_is_cbrt_to_four_ulp() {
+    fn cube_root_is_cbrt_to_1e_14() {
         let mut worst: f64 = 0.0;
         for i in 0..200_000 {
             // log-spaced from 1e-12 to 1e6, and the edges
@@ -147,7 +151,7 @@ mod tests {
             let (a, b) = (cube_root(x), x.cbrt());
             worst = worst.max(((a - b) / b).abs());
         }
-        assert!(worst <= 8.9e-16, "worst relative error {worst:e}");
+        assert!(worst <= 1e-14, "worst relative error {worst:e}");
         for x in [0.0, 1e-300, 1e-310, f64::INFINITY, 1e300] {
             assert_eq!(cube_root(x), x.cbrt(), "{x:e}");
         }

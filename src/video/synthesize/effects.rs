@@ -5,7 +5,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::physics::image::{linear_to_srgb, linear_to_srgb8};
+use crate::physics::image::{Srgb8, linear_to_srgb};
 use crate::random::fast_normal;
 use crate::scene::VideoEffects;
 use crate::simulate::normal;
@@ -81,7 +81,7 @@ impl<'a> Plan<'a> {
     }
 
     /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
-    pub fn expose(&mut self, lookup: &dyn Fn(f64, f64) -> [f64; 3]) {
+    pub fn expose<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(&mut self, lookup: &L) {
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
@@ -113,10 +113,10 @@ impl<'a> Plan<'a> {
 
     /// Frame `k` as encoded sRGB values in [0, 1], [side²·3], and its skin mask when the
     /// face is rendered on a mesh.
-    pub fn frame(
+    pub fn frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(
         &self,
         k: usize,
-        lookup: &dyn Fn(f64, f64) -> [f64; 3],
+        lookup: &L,
     ) -> (Vec<f32>, Option<Vec<bool>>) {
         let (linear, mask) = match &self.face {
             Some(face) => {
@@ -129,7 +129,7 @@ impl<'a> Plan<'a> {
     }
 
     /// The UV map itself as frame `k`, moved by `[video.motion]`: linear RGB [H·W·3].
-    fn uv_frame(&self, k: usize, lookup: &dyn Fn(f64, f64) -> [f64; 3]) -> Vec<f64> {
+    fn uv_frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(&self, k: usize, lookup: &L) -> Vec<f64> {
         let src = self.source;
         let n = src.size;
         let s = self.scale[k];
@@ -167,37 +167,44 @@ impl<'a> Plan<'a> {
     /// quantisation of frame `k`'s linear values.
     fn encode(&self, k: usize, linear: Vec<f64>) -> Vec<f32> {
         let gain = self.exposure_gain * self.intensity.get(k).copied().unwrap_or(1.0);
-        let mut rng = self.effects.noise.as_ref().map(|_| {
-            let mut r = ChaCha8Rng::seed_from_u64(self.seed);
-            r.set_stream(k as u64 + 1);
-            r
-        });
-        let read_var = self
-            .effects
-            .noise
-            .as_ref()
-            .map_or(0.0, |n| (n.read_e / n.full_well_e).powi(2));
-        linear
-            .into_iter()
-            .map(|mut v| {
-                v *= gain;
-                if let (Some(noise), Some(r)) = (&self.effects.noise, rng.as_mut()) {
+        let mut out = linear;
+        match &self.effects.noise {
+            Some(noise) => {
+                let mut r = ChaCha8Rng::seed_from_u64(self.seed);
+                r.set_stream(k as u64 + 1);
+                let read_var = (noise.read_e / noise.full_well_e).powi(2);
+                for v in &mut out {
+                    let g = *v * gain;
                     // Shot (variance v/full well) and read noise are independent Gaussians:
                     // one draw of their summed variance.
-                    let var = v.max(0.0) / noise.full_well_e + read_var;
-                    v += var.sqrt() * fast_normal(r);
+                    let var = g.max(0.0) / noise.full_well_e + read_var;
+                    *v = g + var.sqrt() * fast_normal(&mut r);
                 }
-                match self.effects.quantize_bits {
-                    Some(8) => linear_to_srgb8(v) as f32 / 255.0,
-                    Some(bits) => {
-                        let levels = ((1u32 << bits) - 1) as f64;
-                        ((linear_to_srgb(v) * levels).round() / levels) as f32
-                    }
-                    None => linear_to_srgb(v) as f32,
-                }
-            })
-            .collect()
+            }
+            None => out.iter_mut().for_each(|v| *v *= gain),
+        }
+        match self.effects.quantize_bits {
+            Some(8) => {
+                let (srgb8, levels) = (Srgb8::get(), srgb8_levels());
+                out.iter()
+                    .map(|&v| levels[srgb8.code(v) as usize])
+                    .collect()
+            }
+            Some(bits) => {
+                let levels = ((1u32 << bits) - 1) as f64;
+                out.iter()
+                    .map(|&v| ((linear_to_srgb(v) * levels).round() / levels) as f32)
+                    .collect()
+            }
+            None => out.iter().map(|&v| linear_to_srgb(v) as f32).collect(),
+        }
     }
+}
+
+/// The 256 8-bit codes as frame values, c / 255.
+fn srgb8_levels() -> &'static [f32; 256] {
+    static LEVELS: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    LEVELS.get_or_init(|| std::array::from_fn(|c| c as f32 / 255.0))
 }
 
 /// The mask a pulse tool should average over: the source mask, eroded by the motion bound.

@@ -24,27 +24,36 @@ pub struct FacePlan {
     pub background: Option<Vec<f64>>,
 }
 
-/// Bilinear lookup of `map` at pixel coordinates (x, y), weighted by the skin mask (so the
+/// Bilinear lookup of two maps at pixel coordinates (x, y), weighted by the skin mask (so the
 /// face's edge takes no colour from outside the mask); None where no neighbour is skin.
-fn masked_bilinear(map: &[f64], mask: &[bool], n: usize, x: f64, y: f64) -> Option<f64> {
+#[inline]
+fn masked_bilinear2(
+    (a, b): (&[f64], &[f64]),
+    mask: &[bool],
+    n: usize,
+    x: f64,
+    y: f64,
+) -> Option<(f64, f64)> {
     let max = (n - 1) as f64;
     let (x, y) = (x.clamp(0.0, max), y.clamp(0.0, max));
     let (x0, y0) = ((x as usize).min(n - 2), (y as usize).min(n - 2));
     let (tx, ty) = (x - x0 as f64, y - y0 as f64);
-    let (mut v, mut w) = (0.0, 0.0);
+    let (mut va, mut vb, mut w) = (0.0, 0.0, 0.0);
     for (dy, dx, wt) in [
         (0, 0, (1.0 - tx) * (1.0 - ty)),
         (0, 1, tx * (1.0 - ty)),
         (1, 0, (1.0 - tx) * ty),
         (1, 1, tx * ty),
     ] {
+        // A select rather than a branch (the mask's edges mispredict); adding 0.0 leaves
+        // the sums as they were.
         let k = (y0 + dy) * n + x0 + dx;
-        if mask[k] {
-            v += wt * map[k];
-            w += wt;
-        }
+        let on = mask[k];
+        va += if on { wt * a[k] } else { 0.0 };
+        vb += if on { wt * b[k] } else { 0.0 };
+        w += if on { wt } else { 0.0 };
     }
-    (w > 1e-12).then(|| v / w)
+    (w > 1e-12).then(|| (va / w, vb / w))
 }
 
 /// Turn the SH light's direction (band 1: x, y, z) by `deg` about the vertical axis.
@@ -101,12 +110,12 @@ impl FacePlan {
 
     /// Frame `k` in linear RGB (no exposure, intensity or noise yet), its skin mask. `scale`
     /// multiplies the blood map; `lookup` colours (fmel, fblood).
-    pub fn frame(
+    pub fn frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(
         &self,
         k: usize,
         source: &Source,
         scale: f64,
-        lookup: &dyn Fn(f64, f64) -> [f64; 3],
+        lookup: &L,
     ) -> Frame {
         let r = self.renderer();
         let frags = r.fragments(&self.poses[k]);
@@ -129,8 +138,7 @@ impl FacePlan {
             if !source.mask[yn * n + xn] {
                 return None;
             }
-            let m = masked_bilinear(&source.fmel, &source.mask, n, x, y)?;
-            let b = masked_bilinear(&source.fblood, &source.mask, n, x, y)?;
+            let (m, b) = masked_bilinear2((&source.fmel, &source.fblood), &source.mask, n, x, y)?;
             Some(lookup(m, b * scale))
         };
         r.shade(&frags, &sh, &albedo)
@@ -161,10 +169,13 @@ mod tests {
 
     #[test]
     fn masked_bilinear_ignores_pixels_outside_the_mask() {
-        let map = [1.0, 100.0, 1.0, 100.0];
+        let (a, b) = ([1.0, 100.0, 1.0, 100.0], [2.0, 100.0, 4.0, 100.0]);
         let mask = [true, false, true, false];
-        assert_eq!(masked_bilinear(&map, &mask, 2, 0.5, 0.5), Some(1.0));
-        assert_eq!(masked_bilinear(&map, &[false; 4], 2, 0.5, 0.5), None);
+        assert_eq!(
+            masked_bilinear2((&a, &b), &mask, 2, 0.5, 0.5),
+            Some((1.0, 3.0))
+        );
+        assert_eq!(masked_bilinear2((&a, &b), &[false; 4], 2, 0.5, 0.5), None);
     }
 
     #[test]

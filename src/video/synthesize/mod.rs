@@ -31,7 +31,7 @@ use crate::video::ppg::PpgSource;
 use crate::video::synthesize::colour::{RgbTable, Spectral, map_ranges};
 use crate::video::synthesize::effects::{Plan, video_mask};
 use crate::video::synthesize::output::{
-    Lookup, Report, write_frames, write_mask, write_npy, write_ppg_csv,
+    Report, write_frames, write_mask, write_npy, write_ppg_csv,
 };
 use crate::video::synthesize::plan::{BEAT_WINDOW_S, Job, RenderPath, blood_scale, typical_beat};
 use crate::video::synthesize::sources::Source;
@@ -187,11 +187,14 @@ pub fn synthesize(
         }
         plan.face = Some(face);
     }
-    let lookup: Box<Lookup> = match &table {
-        Some(t) => Box::new(move |m, b| t.rgb(m, b)),
-        None => Box::new(|m, b| spectral.rgb(m, b)),
-    };
-    plan.expose(lookup.as_ref());
+    // The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode,
+    // each its own monomorphised render loop.
+    let table_rgb = table.as_ref().map(|t| move |m, b| t.rgb(m, b));
+    let spectral_rgb = |m, b| spectral.rgb(m, b);
+    match &table_rgb {
+        Some(l) => plan.expose(l),
+        None => plan.expose(&spectral_rgb),
+    }
 
     let staged = StagedDir::new(&job.out, force)?;
     let root = staged.path().to_path_buf();
@@ -201,8 +204,10 @@ pub fn synthesize(
     }
     let bar = crate::progress::bar(frames as u64, "synthesize", progress);
     let n = plan.side();
-    let (values, every_frame_skin) =
-        write_frames(&plan, lookup.as_ref(), frames, job, &frames_dir, &bar)?;
+    let (values, every_frame_skin) = match &table_rgb {
+        Some(l) => write_frames(&plan, l, frames, job, &frames_dir, &bar)?,
+        None => write_frames(&plan, &spectral_rgb, frames, job, &frames_dir, &bar)?,
+    };
     bar.finish_and_clear();
     if job.npy {
         write_npy(&root, values, frames, n)?;

@@ -35,9 +35,6 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
     crate::io::png_bytes(img)
 }
 
-/// The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode.
-pub type Lookup<'a> = dyn Fn(f64, f64) -> [f64; 3] + Sync + 'a;
-
 /// What a render thread keeps: (index, values) for `video.npy`, and the AND of its frames'
 /// skin masks (rendered faces only).
 type Kept = (Vec<(usize, Vec<f32>)>, Option<Vec<bool>>);
@@ -60,9 +57,9 @@ pub fn masks_dir(frames_dir: &Path) -> PathBuf {
 /// with `job.npy`, also
 /// return their values in order, [T·H·W·3]; and the pixels that are skin in every frame
 /// (rendered faces only).
-pub fn write_frames(
+pub fn write_frames<L: Fn(f64, f64) -> [f64; 3] + Sync + ?Sized>(
     plan: &Plan,
-    lookup: &Lookup,
+    lookup: &L,
     frames: usize,
     job: &crate::video::synthesize::plan::Job,
     frames_dir: &Path,
