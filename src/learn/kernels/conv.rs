@@ -222,7 +222,7 @@ fn check(d: &Dims, x: &[f32], weight: &[f32]) {
 /// The kernels a convolution runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Path {
-    /// Direct AVX-512 kernels (`direct`).
+    /// Direct AVX-512 or AVX2 + FMA kernels (`direct`).
     Direct,
     /// im2col + GEMM, on any CPU.
     Gemm,
@@ -269,7 +269,7 @@ pub fn forward_on(
     if path == Path::Direct && d.x_len() > 0 && d.c_out > 0 {
         assert!(
             super::direct::available(),
-            "conv3x3: this CPU has no AVX-512F"
+            "conv3x3: this CPU has neither AVX-512F nor AVX2 + FMA"
         );
         return super::direct::forward(d, x, weight, bias);
     }
@@ -292,7 +292,7 @@ pub fn backward_on(
     if path == Path::Direct && d.y_len() > 0 && d.c_in > 0 {
         assert!(
             super::direct::available(),
-            "conv3x3: this CPU has no AVX-512F"
+            "conv3x3: this CPU has neither AVX-512F nor AVX2 + FMA"
         );
         let hw = d.h * d.w;
         let dx = if input_grad {

@@ -1,10 +1,14 @@
-//! The direct 3×3 convolution for x86-64 CPUs with AVX-512: no im2col matrix and no GEMM
-//! packing. Each input plane is copied once into a zero-bordered plane `(h+2)·(w+2)` wide, so
+//! The direct 3×3 convolution for x86-64 CPUs with AVX-512 or AVX2 + FMA: no im2col matrix
+//! and no GEMM packing. Each input plane is copied once into a zero-bordered plane `(h+2)·(w+2)` wide, so
 //! an output at flat position `p = y·(w+2) + x` reads tap (ky, kx) at `p + ky·(w+2) + kx`: the
 //! two border columns of each output row are computed and thrown away. A block of 8 output
 //! channels × 32 positions stays in 16 vector registers while the input channels and taps
 //! stream past; the weight gradient keeps 8 channels × 3 taps of one kernel row in registers.
-//! Every output is summed in a fixed order, so results do not depend on the thread count.
+//! With AVX2 (16 registers of 8 lanes) the same blocks run as two halves of 4 channels × 16
+//! positions, and the weight gradient as two halves of 4 channels × 3 taps. Each output of the
+//! forward pass and of the input gradient is the same chain of fused multiply-adds on either
+//! instruction set, so the two agree to the bit; the weight gradient's lane sums differ in
+//! order. Every output is summed in a fixed order, so results do not depend on the thread count.
 
 use std::arch::x86_64::*;
 
@@ -19,7 +23,72 @@ const T: usize = 32;
 
 /// Whether this CPU runs the direct kernels.
 pub fn available() -> bool {
+    avx512() || avx2()
+}
+
+fn avx512() -> bool {
     std::arch::is_x86_feature_detected!("avx512f")
+}
+
+fn avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// `block` on whichever instruction set this CPU has.
+///
+/// # Safety
+/// `available()`; sizes as `block` needs.
+unsafe fn block_any(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+    if avx512() {
+        unsafe { block(xpad, c_in, g, w, out) }
+    } else {
+        unsafe { block_avx2(xpad, c_in, g, w, out) }
+    }
+}
+
+/// `block` with 8-lane vectors: per 16-position tile, output channels 0–3 then 4–7, each
+/// half's 8 accumulators in registers.
+///
+/// # Safety
+/// AVX2 and FMA must be available; sizes as `block` needs.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn block_avx2(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+    const H: usize = OB / 2;
+    debug_assert!(xpad.len() >= c_in * g.stride && w.len() >= c_in * 9 * OB);
+    debug_assert!(out.len() >= OB * g.len);
+    let (xp, wp, op) = (xpad.as_ptr(), w.as_ptr(), out.as_mut_ptr());
+    let mut t = 0;
+    while t < g.len {
+        for half in 0..2 {
+            let mut acc = [_mm256_setzero_ps(); 2 * H];
+            for c in 0..c_in {
+                // SAFETY (all loads below): p + off ≤ len - 1 + 2·wp + 2 < stride, per plane.
+                let xc = unsafe { xp.add(c * g.stride + t) };
+                let wc = unsafe { wp.add(c * 9 * OB + half * H) };
+                for tap in 0..9 {
+                    let (x0, x1) = unsafe {
+                        (
+                            _mm256_loadu_ps(xc.add(g.off[tap])),
+                            _mm256_loadu_ps(xc.add(g.off[tap] + 8)),
+                        )
+                    };
+                    for o in 0..H {
+                        let wv = _mm256_set1_ps(unsafe { *wc.add(tap * OB + o) });
+                        acc[2 * o] = _mm256_fmadd_ps(wv, x0, acc[2 * o]);
+                        acc[2 * o + 1] = _mm256_fmadd_ps(wv, x1, acc[2 * o + 1]);
+                    }
+                }
+            }
+            for o in 0..H {
+                let at = (half * H + o) * g.len + t;
+                unsafe {
+                    _mm256_storeu_ps(op.add(at), acc[2 * o]);
+                    _mm256_storeu_ps(op.add(at + 8), acc[2 * o + 1]);
+                }
+            }
+        }
+        t += 16;
+    }
 }
 
 /// The padded geometry of one image.
@@ -148,7 +217,7 @@ fn correlate(
                     let mut out = vec![0.0f32; OB * g.len];
                     let wb = &w[ob * n_in * 9 * OB..(ob + 1) * n_in * 9 * OB];
                     // SAFETY: `available()` was checked by the caller; sizes as `block` needs.
-                    unsafe { block(xb, n_in, &g, wb, &mut out) };
+                    unsafe { block_any(xb, n_in, &g, wb, &mut out) };
                     for (o, plane) in yblock.chunks_mut(hw).enumerate() {
                         let b = bias.map_or(0.0, |b| b[ob * OB + o]);
                         let src = &out[o * g.len..];
@@ -215,6 +284,48 @@ unsafe fn weight_block(dyp: &[f32], xpad: &[f32], c_in: usize, g: &Geo, dw: &mut
     }
 }
 
+/// `weight_block` with 8-lane vectors: output channels 0–3 then 4–7, 12 accumulators each.
+///
+/// # Safety
+/// AVX2 and FMA must be available; sizes as `weight_block` needs.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn weight_block_avx2(dyp: &[f32], xpad: &[f32], c_in: usize, g: &Geo, dw: &mut [f32]) {
+    const H: usize = OB / 2;
+    debug_assert!(dyp.len() >= OB * g.len && xpad.len() >= c_in * g.stride);
+    debug_assert!(dw.len() >= OB * c_in * 9);
+    let (dp, xp) = (dyp.as_ptr(), xpad.as_ptr());
+    for c in 0..c_in {
+        for ky in 0..3 {
+            for half in 0..2 {
+                let mut acc = [_mm256_setzero_ps(); 3 * H];
+                let mut t = 0;
+                while t < g.len {
+                    // SAFETY: t + 7 < len for dyp's rows; t + 7 + 2·wp + 2 < stride for xpad.
+                    let xs: [__m256; 3] = std::array::from_fn(|kx| unsafe {
+                        _mm256_loadu_ps(xp.add(c * g.stride + t + ky * g.wp + kx))
+                    });
+                    for o in 0..H {
+                        let dv = unsafe { _mm256_loadu_ps(dp.add((half * H + o) * g.len + t)) };
+                        for kx in 0..3 {
+                            acc[3 * o + kx] = _mm256_fmadd_ps(dv, xs[kx], acc[3 * o + kx]);
+                        }
+                    }
+                    t += 8;
+                }
+                for o in 0..H {
+                    for kx in 0..3 {
+                        let mut lanes = [0.0f32; 8];
+                        // SAFETY: `lanes` holds 8 values.
+                        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), acc[3 * o + kx]) };
+                        dw[((half * H + o) * c_in + c) * 9 + ky * 3 + kx] +=
+                            lanes.iter().sum::<f32>();
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// The weight gradient, summed over images in fixed chunks and then in chunk order.
 pub fn weight_grad(d: &Dims, x: &[f32], dy: &[f32], chunk: usize) -> Vec<f32> {
     let (g, hw) = (Geo::new(d.h, d.w), d.h * d.w);
@@ -239,7 +350,13 @@ pub fn weight_grad(d: &Dims, x: &[f32], dy: &[f32], chunk: usize) -> Vec<f32> {
                 for (b, dwb) in dw.chunks_mut(per_block).enumerate() {
                     let rows = &dyp[b * OB * g.len..(b + 1) * OB * g.len];
                     // SAFETY: `available()` was checked by the caller; sizes as required.
-                    unsafe { weight_block(rows, &xpad, d.c_in, &g, dwb) };
+                    unsafe {
+                        if avx512() {
+                            weight_block(rows, &xpad, d.c_in, &g, dwb)
+                        } else {
+                            weight_block_avx2(rows, &xpad, d.c_in, &g, dwb)
+                        }
+                    };
                 }
             }
             dw
@@ -254,4 +371,42 @@ pub fn weight_grad(d: &Dims, x: &[f32], dy: &[f32], chunk: usize) -> Vec<f32> {
     }
     dw.truncate(d.c_out * d.c_in * 9);
     dw
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a CPU with both instruction sets, the AVX2 kernels against the AVX-512 ones (where
+    /// it has one, `conv`'s tests check the best path against the definition).
+    #[test]
+    fn both_instruction_sets_agree() {
+        if !(avx512() && avx2()) {
+            return;
+        }
+        let (c_in, g) = (5, Geo::new(9, 11));
+        let v = |n: usize, s: u32| -> Vec<f32> {
+            (0..n)
+                .map(|i| ((i as u32).wrapping_mul(2654435761) ^ s) as f32 / u32::MAX as f32 - 0.5)
+                .collect()
+        };
+        let (xpad, w) = (v(c_in * g.stride, 1), v(c_in * 9 * OB, 2));
+        let (mut a, mut b) = (vec![0.0; OB * g.len], vec![0.0; OB * g.len]);
+        // SAFETY: both instruction sets checked above; sizes as the kernels need.
+        unsafe {
+            block(&xpad, c_in, &g, &w, &mut a);
+            block_avx2(&xpad, c_in, &g, &w, &mut b);
+        }
+        assert_eq!(a, b, "forward blocks differ");
+        let dyp = v(OB * g.len, 3);
+        let (mut da, mut db) = (vec![0.0; OB * c_in * 9], vec![0.0; OB * c_in * 9]);
+        // SAFETY: as above.
+        unsafe {
+            weight_block(&dyp, &xpad, c_in, &g, &mut da);
+            weight_block_avx2(&dyp, &xpad, c_in, &g, &mut db);
+        }
+        for (x, y) in da.iter().zip(&db) {
+            assert!((x - y).abs() <= 1e-4 * (1.0 + x.abs()), "{x} vs {y}");
+        }
+    }
 }
