@@ -6,8 +6,8 @@
 //! against a 2×2 stride-2 transposed convolution to the skip's channels (the original U-Net's).
 //!
 //! Last, our own kernels (`learn::kernels::conv`) on plain slices at the model's shapes: the
-//! direct AVX-512 path against im2col + GEMM, and the weight gradient as one GEMM over the batch
-//! (which the kernels use at 8² and below).
+//! direct path (AVX-512 or AVX2 + FMA) against im2col + GEMM, and the weight gradient as one
+//! GEMM over the batch (which the kernels use at 8² and below).
 //!
 //!     cargo run --release --example conv_probe        # RAYON_NUM_THREADS=1 for one core
 

@@ -1,6 +1,6 @@
 //! The 3×3 convolution (stride 1, zero padding 1, no groups) on plain `f32` slices in NCHW,
-//! forward and both gradients: the direct AVX-512 kernels (`direct`) where the CPU has them,
-//! else per image an im2col matrix `[C_in·9, H·W]` and one GEMM (`gemm` crate). Images run on
+//! forward and both gradients: the direct kernels (`direct`, AVX-512 or AVX2 + FMA) where the
+//! CPU has them, else per image an im2col matrix `[C_in·9, H·W]` and one GEMM (`gemm` crate). Images run on
 //! rayon in fixed chunks, and the weight gradient is summed chunk by chunk in a fixed order, so
 //! the result does not depend on the thread count or scheduling.
 
