@@ -239,6 +239,14 @@ impl Path {
     }
 }
 
+/// Add one image's output gradient (`c_out` planes of `hw`) to the bias gradient: each plane's
+/// sum.
+pub(super) fn add_bias_grad(db: &mut [f32], image_dy: &[f32], hw: usize) {
+    for (acc, plane) in db.iter_mut().zip(image_dy.chunks(hw)) {
+        *acc += plane.iter().sum::<f32>();
+    }
+}
+
 /// `y = conv(x, weight) + bias`, `[batch, c_out, h, w]`.
 pub fn forward(d: &Dims, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
     forward_on(Path::best(), d, x, weight, bias)
@@ -307,9 +315,7 @@ pub fn backward_on(
         };
         let mut db = vec![0.0f32; d.c_out];
         for image in dy.chunks(d.c_out * hw) {
-            for (acc, plane) in db.iter_mut().zip(image.chunks(hw)) {
-                *acc += plane.iter().sum::<f32>();
-            }
+            add_bias_grad(&mut db, image, hw);
         }
         return (dx, dw, db);
     }
@@ -383,9 +389,7 @@ fn backward_gemm(
             let mut db = vec![0.0f32; co];
             let images = dxs.chunks_mut(d.c_in * hw).zip(xs.chunks(d.c_in * hw));
             for (i, ((dxb, xb), dyb)) in images.zip(dys.chunks(co * hw)).enumerate() {
-                for (acc, plane) in db.iter_mut().zip(dyb.chunks(hw)) {
-                    *acc += plane.iter().sum::<f32>();
-                }
+                add_bias_grad(&mut db, dyb, hw);
                 let dyv = View {
                     data: dyb,
                     rs: hw,

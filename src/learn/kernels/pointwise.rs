@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{CHUNK, Dims, View, matmul};
+use super::conv::{CHUNK, Dims, View, add_bias_grad, matmul};
 
 fn check(d: &Dims, x: &[f32], weight: &[f32]) {
     assert_eq!(x.len(), d.x_len(), "conv1x1: input length");
@@ -89,9 +89,7 @@ pub fn backward(
         let mut dw = vec![0.0f32; co * ci];
         let mut db = vec![0.0f32; co];
         for (i, (xb, dyb)) in xs.chunks(ci * hw).zip(dys.chunks(co * hw)).enumerate() {
-            for (acc, plane) in db.iter_mut().zip(dyb.chunks(hw)) {
-                *acc += plane.iter().sum::<f32>();
-            }
+            add_bias_grad(&mut db, dyb, hw);
             let dxb = dxs
                 .as_deref_mut()
                 .map(|d| &mut d[i * ci * hw..(i + 1) * ci * hw]);
