@@ -141,6 +141,9 @@ pub struct Noise {
     /// Electrons at a linear value of 1.
     pub full_well_e: f64,
     pub read_e: f64,
+    /// How the standard normals are drawn: `table` (default) or `ziggurat` (the generator
+    /// before the table; it reproduces those videos' noise exactly).
+    pub generator: crate::random::Generator,
 }
 
 impl Default for Noise {
@@ -148,6 +151,7 @@ impl Default for Noise {
         Self {
             full_well_e: 10_000.0,
             read_e: 10.0,
+            generator: crate::random::Generator::Table,
         }
     }
 }

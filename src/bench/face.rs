@@ -209,7 +209,7 @@ pub fn face_speed(frames: usize) -> Result<String> {
     let (m, b) = map_ranges(&source, &scale);
     let table = RgbTable::build(&spectral, 128, m, b)?;
     let plan = FacePlan::new(&spec, scale.len(), 1)?;
-    let look = |m: f64, b: f64| table.rgb(m, b);
+    let look = &table;
     let n = scale.len();
     let t0 = Instant::now();
     let mut sink = 0usize;
@@ -220,7 +220,7 @@ pub fn face_speed(frames: usize) -> Result<String> {
     let t0 = Instant::now();
     let mut frames_rgb = Vec::new();
     for k in 0..n {
-        let f = plan.frame(k, &source, 1.0, &look);
+        let f = plan.frame(k, &source, 1.0, look);
         sink += f.skin.len();
         if k < 4 {
             frames_rgb.push(f.rgb);
@@ -230,11 +230,11 @@ pub fn face_speed(frames: usize) -> Result<String> {
     // The same frames through the scene's exposure, noise, sRGB and 8-bit quantisation.
     let mut whole_plan = Plan::new(&source, &scale, 30.0, &scene.video, 1);
     whole_plan.face = Some(plan);
-    whole_plan.expose(&look);
+    whole_plan.expose(look);
     let t0 = Instant::now();
     let mut encoded = Vec::new();
     for k in 0..n {
-        let f = whole_plan.frame(k, &look).0;
+        let f = whole_plan.frame(k, look).0;
         sink += f.len();
         if k < 16 {
             encoded.push(f);

@@ -69,6 +69,8 @@ pub struct Srgb8 {
     /// `at[c]`: the least linear value whose code is c + 1; `at[255]` = +∞.
     at: [f64; 256],
     first: [u8; Srgb8::BUCKETS],
+    /// `at[first[b]]`: where bucket b's one step (if any) is.
+    step: Box<[f64; Srgb8::BUCKETS]>,
 }
 
 impl Srgb8 {
@@ -98,7 +100,11 @@ impl Srgb8 {
             for (b, f) in first.iter_mut().enumerate() {
                 *f = at.partition_point(|&t| t <= b as f64 / Self::BUCKETS as f64) as u8;
             }
-            Srgb8 { at, first }
+            let mut step = Box::new([0.0; Self::BUCKETS]);
+            for (s, &f) in step.iter_mut().zip(&first) {
+                *s = at[f as usize];
+            }
+            Srgb8 { at, first, step }
         })
     }
 
@@ -116,6 +122,65 @@ impl Srgb8 {
     }
 }
 
+impl Srgb8 {
+    /// `code(v) as f32 / 255.0` for each value (an 8-bit frame's values), into `out`; four at
+    /// a time with AVX2 where the CPU has it (the bucket, its step, one comparison: the same
+    /// codes, a test checks).
+    pub fn levels_into(&self, values: &[f64], out: &mut Vec<f32>) {
+        out.clear();
+        out.resize(values.len(), 0.0);
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            done = unsafe { self.levels_avx2(values, out) };
+        }
+        for (o, &v) in out[done..].iter_mut().zip(&values[done..]) {
+            *o = self.code(v) as f32 / 255.0;
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn levels_avx2(&self, values: &[f64], out: &mut [f32]) -> usize {
+        use std::arch::x86_64::*;
+        let quads = values.len().min(out.len()) / 4;
+        let (zero, scale, top) = (
+            _mm256_setzero_pd(),
+            _mm256_set1_pd(Self::BUCKETS as f64),
+            _mm256_set1_pd((Self::BUCKETS - 1) as f64),
+        );
+        for q in 0..quads {
+            // SAFETY: q·4 + 4 ≤ the length of both slices; `b` four i32s.
+            unsafe {
+                let v = _mm256_loadu_pd(values.as_ptr().add(q * 4));
+                // v ≤ 0 and NaN: code 0. The bucket ⌊4096 v⌋, capped (NaN → 0 by max_pd).
+                let valid = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(v, zero));
+                let t = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(v, scale), zero), top);
+                let mut b = [0i32; 4];
+                _mm_storeu_si128(b.as_mut_ptr().cast(), _mm256_cvttpd_epi32(t));
+                let b = b.map(|x| x as usize & (Self::BUCKETS - 1));
+                let step = _mm256_set_pd(
+                    self.step[b[3]],
+                    self.step[b[2]],
+                    self.step[b[1]],
+                    self.step[b[0]],
+                );
+                let up = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, step));
+                for l in 0..4 {
+                    let c = if valid >> l & 1 == 1 {
+                        self.first[b[l]] + (up >> l & 1) as u8
+                    } else {
+                        0
+                    };
+                    out[q * 4 + l] = c as f32 / 255.0;
+                }
+            }
+        }
+        quads * 4
+    }
+}
+
 /// Linear → the 8-bit sRGB code, `round(255 · linear_to_srgb(v))` ([`Srgb8`]).
 pub fn linear_to_srgb8(v: f64) -> u8 {
     Srgb8::get().code(v)
@@ -124,6 +189,42 @@ pub fn linear_to_srgb8(v: f64) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn levels_four_at_a_time_are_the_codes() {
+        let s = Srgb8::get();
+        let mut v: Vec<f64> = (0..40_003)
+            .map(|i| (i as f64 / 40_000.0).powi(3) * 1.2 - 0.01)
+            .collect();
+        v.extend([
+            f64::NAN,
+            -0.0,
+            0.0,
+            1e-300,
+            1.0,
+            f64::INFINITY,
+            -f64::INFINITY,
+            0.5,
+        ]);
+        // Every step's threshold and its neighbours.
+        for c in 0..255 {
+            let t = s.at[c];
+            v.extend([
+                t,
+                f64::from_bits(t.to_bits() - 1),
+                f64::from_bits(t.to_bits() + 1),
+            ]);
+        }
+        let mut out = Vec::new();
+        s.levels_into(&v, &mut out);
+        for (i, (&o, &x)) in out.iter().zip(&v).enumerate() {
+            assert_eq!(
+                o.to_bits(),
+                (s.code(x) as f32 / 255.0).to_bits(),
+                "value {i}: {x:e}"
+            );
+        }
+    }
 
     #[test]
     fn a_perfect_white_reflector_maps_to_the_d65_white() {

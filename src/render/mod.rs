@@ -11,13 +11,14 @@ pub mod mesh;
 pub mod pose;
 pub mod raster;
 pub mod sh;
+mod simd;
 pub mod spec;
 
 use serde::Serialize;
 
 use crate::render::mesh::{Mesh, normalize};
 use crate::render::pose::Pose;
-use crate::render::raster::{Fragments, NONE, Projected, rasterize};
+use crate::render::raster::{Fragments, NONE, Projected, rasterize_into};
 use crate::render::sh::Coefficients;
 
 /// How the posed mesh (centimetres) is projected; the origin lands at the frame's centre.
@@ -101,6 +102,13 @@ pub struct Renderer<'a> {
 impl Renderer<'_> {
     /// The posed mesh rasterised on the supersampled grid, and the posed normals.
     pub fn fragments(&self, pose: &Pose) -> (Fragments, Vec<[f64; 3]>) {
+        let mut out = (Fragments::empty(), Vec::new());
+        self.fragments_into(pose, &mut out);
+        out
+    }
+
+    /// [`Renderer::fragments`] into `out`'s buffers.
+    pub fn fragments_into(&self, pose: &Pose, (frag, normals): &mut (Fragments, Vec<[f64; 3]>)) {
         let s = self.supersample.max(1);
         let grid = self.side * s;
         let camera = self.camera.scaled(s as f64);
@@ -111,16 +119,20 @@ impl Renderer<'_> {
             .iter()
             .map(|&p| camera.project(pose.apply(&r, p), grid))
             .collect();
-        let normals = self
-            .mesh
-            .normals
-            .iter()
-            .map(|&n| normalize(pose::rotate(&r, n)))
-            .collect();
-        (
-            rasterize(&projected, &self.mesh.tris, grid, camera.perspective()),
-            normals,
-        )
+        normals.clear();
+        normals.extend(
+            self.mesh
+                .normals
+                .iter()
+                .map(|&n| normalize(pose::rotate(&r, n))),
+        );
+        rasterize_into(
+            frag,
+            &projected,
+            &self.mesh.tris,
+            grid,
+            camera.perspective(),
+        );
     }
 
     /// Shade `fragments`: per sample, UV and normal from the barycentrics, `albedo(u, v)` (None
@@ -128,86 +140,162 @@ impl Renderer<'_> {
     /// pixel averaged. Background where nothing is hit.
     pub fn shade<A: Fn(f64, f64) -> Option<[f64; 3]> + ?Sized>(
         &self,
-        (frag, normals): &(Fragments, Vec<[f64; 3]>),
+        fragments: &(Fragments, Vec<[f64; 3]>),
         sh: &Coefficients,
         albedo: &A,
     ) -> Frame {
+        let samples = self.samples(fragments, sh);
+        let colours: Vec<Option<[f64; 3]>> =
+            samples.uv.iter().map(|uv| albedo(uv[0], uv[1])).collect();
+        let on_skin: Vec<bool> = colours.iter().map(Option::is_some).collect();
+        let colours: Vec<[f64; 3]> = colours.iter().map(|c| c.unwrap_or_default()).collect();
+        self.compose(&samples, &colours, &on_skin)
+    }
+
+    /// The shading pass's first stage: for every covered sample, in sample order, its UV and
+    /// normal from the barycentrics and the SH shading of the normal. Each stage is one short
+    /// loop of independent iterations (the pass was bound by one sample's latency before).
+    pub fn samples(&self, fragments: &(Fragments, Vec<[f64; 3]>), sh: &Coefficients) -> Samples {
+        let mut out = Samples::default();
+        self.samples_into(fragments, sh, &mut out);
+        out
+    }
+
+    /// [`Renderer::samples`] into `out`'s buffers.
+    pub fn samples_into(
+        &self,
+        (frag, normals): &(Fragments, Vec<[f64; 3]>),
+        sh: &Coefficients,
+        out: &mut Samples,
+    ) {
         let k = sh::deca_constants();
+        out.side = frag.side;
+        out.slot.clear();
+        out.slot.resize(frag.tri.len(), NONE);
+        out.order.clear();
+        out.uv.clear();
+        out.shading.clear();
+        out.facing.clear();
+        for (q, &t) in frag.tri.iter().enumerate() {
+            if t != NONE {
+                out.slot[q] = out.order.len() as u32;
+                out.order.push(q as u32);
+            }
+        }
+        let len = out.order.len();
+        out.uv.resize(len, [0.0; 2]);
+        out.shading.resize(len, [0.0; 3]);
+        out.facing.resize(len, false);
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            done = unsafe { simd::geometry_avx2(self.mesh, frag, normals, sh, &k, out) };
+        }
+        for j in done..len {
+            let (uv, shading, facing) = geometry(self.mesh, frag, normals, out.order[j], sh, &k);
+            (out.uv[j], out.shading[j], out.facing[j]) = (uv, shading, facing);
+        }
+    }
+
+    /// The last stage: each covered sample's albedo (`colours`, one per sample of `samples`,
+    /// read where `on_skin`; the non-skin colour elsewhere) times its shading, the samples of
+    /// each pixel averaged; background where nothing is hit. A pixel is skin when all its
+    /// samples landed on skin that faces the camera.
+    pub fn compose(&self, samples: &Samples, colours: &[[f64; 3]], on_skin: &[bool]) -> Frame {
         let s = self.supersample.max(1);
         let n = self.side;
-        let mut rgb = vec![0.0; n * n * 3];
-        let mut skin = vec![true; n * n];
+        // Filled in order (no zeroing pass: 128² RGB f64 is past the allocator's mmap threshold).
+        let mut rgb = Vec::with_capacity(n * n * 3);
+        let mut skin = Vec::with_capacity(n * n);
         let weight = 1.0 / (s * s) as f64;
         for py in 0..n {
             for px in 0..n {
-                let mut acc = [0.0; 3];
+                let bg = match self.background_image {
+                    Some(img) => {
+                        let i = (py * n + px) * 3;
+                        [img[i], img[i + 1], img[i + 2]]
+                    }
+                    None => self.background,
+                };
+                let (mut acc, mut all_skin) = ([0.0; 3], true);
                 for sy in 0..s {
                     for sx in 0..s {
-                        let q = (py * s + sy) * frag.side + px * s + sx;
-                        let bg = match self.background_image {
-                            Some(img) => {
-                                let i = (py * n + px) * 3;
-                                [img[i], img[i + 1], img[i + 2]]
+                        let q = (py * s + sy) * samples.side + px * s + sx;
+                        let slot = samples.slot[q];
+                        let (c, on_skin) = if slot == NONE {
+                            (bg, false)
+                        } else {
+                            let j = slot as usize;
+                            let shading = samples.shading[j];
+                            match on_skin[j].then_some(colours[j]) {
+                                Some(a) => (
+                                    [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
+                                    samples.facing[j],
+                                ),
+                                None => (
+                                    [
+                                        self.non_skin[0] * shading[0],
+                                        self.non_skin[1] * shading[1],
+                                        self.non_skin[2] * shading[2],
+                                    ],
+                                    false,
+                                ),
                             }
-                            None => self.background,
                         };
-                        let (c, on_skin) = self.sample(frag, normals, q, sh, &k, albedo, bg);
-                        skin[py * n + px] &= on_skin;
+                        all_skin &= on_skin;
                         for ch in 0..3 {
                             acc[ch] += c[ch] * weight;
                         }
                     }
                 }
-                rgb[(py * n + px) * 3..(py * n + px) * 3 + 3].copy_from_slice(&acc);
+                rgb.extend_from_slice(&acc);
+                skin.push(all_skin);
             }
         }
         Frame { rgb, skin }
     }
+}
 
-    /// One sample's colour and whether it is skin that faces the camera.
-    #[allow(clippy::too_many_arguments)] // the shading pass's inputs, each used once
-    #[inline]
-    fn sample<A: Fn(f64, f64) -> Option<[f64; 3]> + ?Sized>(
-        &self,
-        frag: &Fragments,
-        normals: &[[f64; 3]],
-        q: usize,
-        sh: &Coefficients,
-        k: &[f64; 9],
-        albedo: &A,
-        background: [f64; 3],
-    ) -> ([f64; 3], bool) {
-        let t = frag.tri[q];
-        if t == NONE {
-            return (background, false);
-        }
-        let b = frag.bary[q];
-        let (pt, ut) = (self.mesh.tris[t as usize], self.mesh.uv_tris[t as usize]);
-        let mut uv = [0.0; 2];
-        let mut nrm = [0.0; 3];
-        for i in 0..3 {
-            let (tex, nv) = (self.mesh.uvs[ut[i]], normals[pt[i]]);
-            uv[0] += b[i] * tex[0];
-            uv[1] += b[i] * tex[1];
-            for c in 0..3 {
-                nrm[c] += b[i] * nv[c];
-            }
-        }
-        let nrm = normalize(nrm);
-        let shading = sh::shade(sh, nrm, k);
-        match albedo(uv[0], uv[1]) {
-            Some(a) => (
-                [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
-                nrm[2] > 0.05,
-            ),
-            None => (
-                [
-                    self.non_skin[0] * shading[0],
-                    self.non_skin[1] * shading[1],
-                    self.non_skin[2] * shading[2],
-                ],
-                false,
-            ),
+/// Covered sample `q`'s UV and normal from its barycentrics, the SH shading of the normal, and
+/// whether the normal faces the camera (the scalar path of [`Renderer::samples`]).
+#[inline]
+fn geometry(
+    mesh: &Mesh,
+    frag: &Fragments,
+    normals: &[[f64; 3]],
+    q: u32,
+    sh: &Coefficients,
+    k: &[f64; 9],
+) -> ([f64; 2], [f64; 3], bool) {
+    let (q, t) = (q as usize, frag.tri[q as usize] as usize);
+    let b = frag.bary[q];
+    let (pt, ut) = (mesh.tris[t], mesh.uv_tris[t]);
+    let mut uv = [0.0; 2];
+    let mut nrm = [0.0; 3];
+    for i in 0..3 {
+        let (tex, nv) = (mesh.uvs[ut[i]], normals[pt[i]]);
+        uv[0] += b[i] * tex[0];
+        uv[1] += b[i] * tex[1];
+        for c in 0..3 {
+            nrm[c] += b[i] * nv[c];
         }
     }
+    let nrm = normalize(nrm);
+    (uv, sh::shade(sh, nrm, k), nrm[2] > 0.05)
+}
+
+/// The covered samples of one rasterised frame, in sample order (`Renderer::samples`).
+#[derive(Default)]
+pub struct Samples {
+    /// The sample grid's side and, per sample of the grid, its index here (`NONE`: not covered).
+    pub side: usize,
+    pub slot: Vec<u32>,
+    /// Each covered sample's index in the grid.
+    pub order: Vec<u32>,
+    pub uv: Vec<[f64; 2]>,
+    /// The SH shading of the sample's normal.
+    pub shading: Vec<[f64; 3]>,
+    /// Whether the normal faces the camera (its z above 0.05).
+    pub facing: Vec<bool>,
 }

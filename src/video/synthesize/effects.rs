@@ -6,9 +6,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::physics::image::{Srgb8, linear_to_srgb};
-use crate::random::fast_normal;
+use crate::random::{Generator, QuantileNormal, fast_normal};
 use crate::scene::VideoEffects;
 use crate::simulate::normal;
+use crate::video::synthesize::colour::Colour;
 use crate::video::synthesize::face::FacePlan;
 use crate::video::synthesize::sources::{Source, bilinear};
 
@@ -81,7 +82,7 @@ impl<'a> Plan<'a> {
     }
 
     /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
-    pub fn expose<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(&mut self, lookup: &L) {
+    pub fn expose<L: Colour + ?Sized>(&mut self, lookup: &L) {
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
@@ -97,7 +98,7 @@ impl<'a> Plan<'a> {
                 }
                 None => {
                     for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
-                        y += luminance(&lookup(src.fmel[k], src.fblood[k]));
+                        y += luminance(&lookup.rgb(src.fmel[k], src.fblood[k]));
                         n += 1;
                     }
                 }
@@ -113,11 +114,7 @@ impl<'a> Plan<'a> {
 
     /// Frame `k` as encoded sRGB values in [0, 1], [side²·3], and its skin mask when the
     /// face is rendered on a mesh.
-    pub fn frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(
-        &self,
-        k: usize,
-        lookup: &L,
-    ) -> (Vec<f32>, Option<Vec<bool>>) {
+    pub fn frame<L: Colour + ?Sized>(&self, k: usize, lookup: &L) -> (Vec<f32>, Option<Vec<bool>>) {
         let (linear, mask) = match &self.face {
             Some(face) => {
                 let f = face.frame(k, self.source, self.scale[k], lookup);
@@ -129,7 +126,7 @@ impl<'a> Plan<'a> {
     }
 
     /// The UV map itself as frame `k`, moved by `[video.motion]`: linear RGB [H·W·3].
-    fn uv_frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(&self, k: usize, lookup: &L) -> Vec<f64> {
+    fn uv_frame<L: Colour + ?Sized>(&self, k: usize, lookup: &L) -> Vec<f64> {
         let src = self.source;
         let n = src.size;
         let s = self.scale[k];
@@ -156,7 +153,7 @@ impl<'a> Plan<'a> {
                     }
                 };
                 if inside {
-                    out[i * 3..i * 3 + 3].copy_from_slice(&lookup(fm, fb * s));
+                    out[i * 3..i * 3 + 3].copy_from_slice(&lookup.rgb(fm, fb * s));
                 }
             }
         }
@@ -173,22 +170,28 @@ impl<'a> Plan<'a> {
                 let mut r = ChaCha8Rng::seed_from_u64(self.seed);
                 r.set_stream(k as u64 + 1);
                 let read_var = (noise.read_e / noise.full_well_e).powi(2);
-                for v in &mut out {
-                    let g = *v * gain;
-                    // Shot (variance v/full well) and read noise are independent Gaussians:
-                    // one draw of their summed variance.
-                    let var = g.max(0.0) / noise.full_well_e + read_var;
-                    *v = g + var.sqrt() * fast_normal(&mut r);
-                }
+                // The draws first (one serial stream), then the arithmetic over whole arrays.
+                NORMALS.with_borrow_mut(|z| {
+                    match noise.generator {
+                        Generator::Table => {
+                            z.resize(out.len(), 0.0);
+                            QuantileNormal::get().fill(&mut r, z);
+                        }
+                        Generator::Ziggurat => {
+                            z.clear();
+                            z.extend((0..out.len()).map(|_| fast_normal(&mut r)));
+                        }
+                    }
+                    add_noise(&mut out, z, gain, noise.full_well_e, read_var);
+                });
             }
             None => out.iter_mut().for_each(|v| *v *= gain),
         }
         match self.effects.quantize_bits {
             Some(8) => {
-                let (srgb8, levels) = (Srgb8::get(), srgb8_levels());
-                out.iter()
-                    .map(|&v| levels[srgb8.code(v) as usize])
-                    .collect()
+                let mut levels = Vec::new();
+                Srgb8::get().levels_into(&out, &mut levels);
+                levels
             }
             Some(bits) => {
                 let levels = ((1u32 << bits) - 1) as f64;
@@ -201,10 +204,63 @@ impl<'a> Plan<'a> {
     }
 }
 
-/// The 256 8-bit codes as frame values, c / 255.
-fn srgb8_levels() -> &'static [f32; 256] {
-    static LEVELS: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
-    LEVELS.get_or_init(|| std::array::from_fn(|c| c as f32 / 255.0))
+thread_local! {
+    /// A render thread's noise draws, reused from frame to frame.
+    static NORMALS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Gain, then shot (variance v / full well) and read noise, which are independent Gaussians:
+/// one draw `z` of their summed variance per value. Four at a time with AVX2 where the CPU has
+/// it, the same operations in the same order (a test checks bit for bit).
+fn add_noise(values: &mut [f64], z: &[f64], gain: f64, full_well: f64, read_var: f64) {
+    let one = |v: f64, z: f64| {
+        let g = v * gain;
+        let var = g.max(0.0) / full_well + read_var;
+        g + var.sqrt() * z
+    };
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked above).
+        done = unsafe { add_noise_avx2(values, z, gain, full_well, read_var) };
+    }
+    for (v, z) in values[done..].iter_mut().zip(&z[done..]) {
+        *v = one(*v, *z);
+    }
+}
+
+/// [`add_noise`] four at a time; returns how many it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn add_noise_avx2(
+    values: &mut [f64],
+    z: &[f64],
+    gain: f64,
+    full_well: f64,
+    read_var: f64,
+) -> usize {
+    use std::arch::x86_64::*;
+    let quads = values.len().min(z.len()) / 4;
+    let (gain, full_well, read_var) = (
+        _mm256_set1_pd(gain),
+        _mm256_set1_pd(full_well),
+        _mm256_set1_pd(read_var),
+    );
+    for q in 0..quads {
+        // SAFETY: q·4 + 4 ≤ the length of both slices.
+        unsafe {
+            let p = values.as_mut_ptr().add(q * 4);
+            let g = _mm256_mul_pd(_mm256_loadu_pd(p), gain);
+            // g.max(0.0): max_pd gives its second operand for NaN, as `max` does.
+            let var = _mm256_add_pd(
+                _mm256_div_pd(_mm256_max_pd(g, _mm256_setzero_pd()), full_well),
+                read_var,
+            );
+            let zq = _mm256_loadu_pd(z.as_ptr().add(q * 4));
+            _mm256_storeu_pd(p, _mm256_add_pd(g, _mm256_mul_pd(_mm256_sqrt_pd(var), zq)));
+        }
+    }
+    quads * 4
 }
 
 /// The mask a pulse tool should average over: the source mask, eroded by the motion bound.
@@ -230,4 +286,33 @@ pub fn video_mask(source: &Source, effects: &VideoEffects) -> Vec<bool> {
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::add_noise;
+
+    #[test]
+    fn noise_four_at_a_time_is_the_scalar_formula_bit_for_bit() {
+        let mut values: Vec<f64> = (0..1003)
+            .map(|i| (i as f64 * 0.37).sin() * 0.6 + 0.3)
+            .collect();
+        values[0] = -0.0;
+        values[1] = 0.0;
+        values[2] = 1e-300;
+        let z: Vec<f64> = (0..1003).map(|i| (i as f64 * 1.3).cos() * 2.0).collect();
+        let (gain, full_well, read_var) = (3.7, 10000.0, 1e-6);
+        let want: Vec<f64> = values
+            .iter()
+            .zip(&z)
+            .map(|(&v, &z)| {
+                let g = v * gain;
+                g + (g.max(0.0) / full_well + read_var).sqrt() * z
+            })
+            .collect();
+        add_noise(&mut values, &z, gain, full_well, read_var);
+        for (i, (a, b)) in values.iter().zip(&want).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "value {i}");
+        }
+    }
 }

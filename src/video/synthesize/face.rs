@@ -5,13 +5,32 @@
 use crate::error::Result;
 use crate::render::mesh::Mesh;
 use crate::render::pose::{Pose, walk};
+use crate::render::raster::Fragments;
 use crate::render::sh::Coefficients;
 use crate::render::spec::RenderSpec;
-use crate::render::{Camera, Frame, Renderer};
+use crate::render::{Camera, Frame, Renderer, Samples};
+use crate::video::synthesize::colour::Colour;
+use crate::video::synthesize::maps::sample_maps;
 use crate::video::synthesize::sources::Source;
 
 /// Linear RGB of the mesh where the UV map has no skin (eyes, mouth): dark, before shading.
 const NON_SKIN: [f64; 3] = [0.02, 0.015, 0.015];
+
+/// A render thread's buffers, reused from frame to frame (fresh ones each frame cost page
+/// faults: they are past the allocator's mmap threshold).
+#[derive(Default)]
+struct Scratch {
+    fragments: (Fragments, Vec<[f64; 3]>),
+    samples: Samples,
+    fmel: Vec<f64>,
+    fblood: Vec<f64>,
+    on_skin: Vec<bool>,
+    colours: Vec<[f64; 3]>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
+}
 
 /// What stays fixed across a rendered video.
 pub struct FacePlan {
@@ -22,38 +41,6 @@ pub struct FacePlan {
     pub poses: Vec<Pose>,
     /// `background_image` in linear RGB at the frame's size.
     pub background: Option<Vec<f64>>,
-}
-
-/// Bilinear lookup of two maps at pixel coordinates (x, y), weighted by the skin mask (so the
-/// face's edge takes no colour from outside the mask); None where no neighbour is skin.
-#[inline]
-fn masked_bilinear2(
-    (a, b): (&[f64], &[f64]),
-    mask: &[bool],
-    n: usize,
-    x: f64,
-    y: f64,
-) -> Option<(f64, f64)> {
-    let max = (n - 1) as f64;
-    let (x, y) = (x.clamp(0.0, max), y.clamp(0.0, max));
-    let (x0, y0) = ((x as usize).min(n - 2), (y as usize).min(n - 2));
-    let (tx, ty) = (x - x0 as f64, y - y0 as f64);
-    let (mut va, mut vb, mut w) = (0.0, 0.0, 0.0);
-    for (dy, dx, wt) in [
-        (0, 0, (1.0 - tx) * (1.0 - ty)),
-        (0, 1, tx * (1.0 - ty)),
-        (1, 0, (1.0 - tx) * ty),
-        (1, 1, tx * ty),
-    ] {
-        // A select rather than a branch (the mask's edges mispredict); adding 0.0 leaves
-        // the sums as they were.
-        let k = (y0 + dy) * n + x0 + dx;
-        let on = mask[k];
-        va += if on { wt * a[k] } else { 0.0 };
-        vb += if on { wt * b[k] } else { 0.0 };
-        w += if on { wt } else { 0.0 };
-    }
-    (w > 1e-12).then(|| (va / w, vb / w))
 }
 
 /// Turn the SH light's direction (band 1: x, y, z) by `deg` about the vertical axis.
@@ -110,7 +97,7 @@ impl FacePlan {
 
     /// Frame `k` in linear RGB (no exposure, intensity or noise yet), its skin mask. `scale`
     /// multiplies the blood map; `lookup` colours (fmel, fblood).
-    pub fn frame<L: Fn(f64, f64) -> [f64; 3] + ?Sized>(
+    pub fn frame<L: Colour + ?Sized>(
         &self,
         k: usize,
         source: &Source,
@@ -118,7 +105,6 @@ impl FacePlan {
         lookup: &L,
     ) -> Frame {
         let r = self.renderer();
-        let frags = r.fragments(&self.poses[k]);
         let frames = self.poses.len().max(2) - 1;
         let sh = if self.spec.light_drift_deg != 0.0 {
             turn(
@@ -128,20 +114,22 @@ impl FacePlan {
         } else {
             self.sh
         };
-        let n = source.size;
-        let albedo = |u: f64, v: f64| -> Option<[f64; 3]> {
-            let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
-            let (xn, yn) = (
-                (x.round().max(0.0) as usize).min(n - 1),
-                (y.round().max(0.0) as usize).min(n - 1),
+        SCRATCH.with_borrow_mut(|s| {
+            r.fragments_into(&self.poses[k], &mut s.fragments);
+            r.samples_into(&s.fragments, &sh, &mut s.samples);
+            // The albedo in two short loops: the maps at each sample's UV (0 where no skin),
+            // then their colour.
+            sample_maps(
+                source,
+                &s.samples.uv,
+                &mut s.fmel,
+                &mut s.fblood,
+                &mut s.on_skin,
             );
-            if !source.mask[yn * n + xn] {
-                return None;
-            }
-            let (m, b) = masked_bilinear2((&source.fmel, &source.fblood), &source.mask, n, x, y)?;
-            Some(lookup(m, b * scale))
-        };
-        r.shade(&frags, &sh, &albedo)
+            let (fmel, fblood, on_skin) = (&s.fmel, &s.fblood, &s.on_skin);
+            lookup.rgb_scaled(fmel, fblood, scale, &mut s.colours);
+            r.compose(&s.samples, &s.colours, on_skin)
+        })
     }
 
     /// `poses.csv`: the head pose of every frame.
@@ -166,17 +154,6 @@ impl FacePlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn masked_bilinear_ignores_pixels_outside_the_mask() {
-        let (a, b) = ([1.0, 100.0, 1.0, 100.0], [2.0, 100.0, 4.0, 100.0]);
-        let mask = [true, false, true, false];
-        assert_eq!(
-            masked_bilinear2((&a, &b), &mask, 2, 0.5, 0.5),
-            Some((1.0, 3.0))
-        );
-        assert_eq!(masked_bilinear2((&a, &b), &[false; 4], 2, 0.5, 0.5), None);
-    }
 
     #[test]
     fn turning_the_light_keeps_its_strength() {

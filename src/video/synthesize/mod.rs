@@ -17,6 +17,7 @@
 pub mod colour;
 pub mod effects;
 pub mod face;
+pub mod maps;
 pub mod output;
 pub mod photo;
 pub mod plan;
@@ -189,10 +190,10 @@ pub fn synthesize(
     }
     // The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode,
     // each its own monomorphised render loop.
-    let table_rgb = table.as_ref().map(|t| move |m, b| t.rgb(m, b));
+    let table_rgb = table.as_ref();
     let spectral_rgb = |m, b| spectral.rgb(m, b);
     match &table_rgb {
-        Some(l) => plan.expose(l),
+        Some(l) => plan.expose(*l),
         None => plan.expose(&spectral_rgb),
     }
 
@@ -205,7 +206,7 @@ pub fn synthesize(
     let bar = crate::progress::bar(frames as u64, "synthesize", progress);
     let n = plan.side();
     let (values, every_frame_skin) = match &table_rgb {
-        Some(l) => write_frames(&plan, l, frames, job, &frames_dir, &bar)?,
+        Some(l) => write_frames(&plan, *l, frames, job, &frames_dir, &bar)?,
         None => write_frames(&plan, &spectral_rgb, frames, job, &frames_dir, &bar)?,
     };
     bar.finish_and_clear();

@@ -57,7 +57,7 @@ pub fn masks_dir(frames_dir: &Path) -> PathBuf {
 /// with `job.npy`, also
 /// return their values in order, [T·H·W·3]; and the pixels that are skin in every frame
 /// (rendered faces only).
-pub fn write_frames<L: Fn(f64, f64) -> [f64; 3] + Sync + ?Sized>(
+pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
     plan: &Plan,
     lookup: &L,
     frames: usize,
