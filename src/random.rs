@@ -86,10 +86,7 @@ impl QuantileNormal {
     /// draw, then the draws (those in an outermost step take their tail draws from `rng` after
     /// the block).
     pub fn fill(&self, rng: &mut ChaCha8Rng, out: &mut [f64]) {
-        BITS.with_borrow_mut(|bits| {
-            bits.clear();
-            bits.resize(out.len().div_ceil(2), 0);
-            rng.fill(&mut bits[..]);
+        with_bits(rng, out.len(), |bits, rng| {
             let edge = self.q[Self::STEPS - 1];
             let draw = |w: u32, rng: &mut ChaCha8Rng| match self.inner(w) {
                 Some(z) => z,
@@ -124,47 +121,80 @@ impl QuantileNormal {
     fn fill_avx2(&self, rng: &mut ChaCha8Rng, bits: &[u64], out: &mut [f64]) -> usize {
         use std::arch::x86_64::*;
         let quads = (out.len() / 4).min(bits.len() / 2);
-        let edge = self.q[Self::STEPS - 1];
-        let (low, unit) = (
-            _mm_set1_epi32(0xf_ffff),
-            _mm256_set1_pd(1.0 / (1u64 << 20) as f64),
-        );
         for q in 0..quads {
-            // SAFETY: 2q + 2 ≤ bits.len() and 4q + 4 ≤ out.len().
-            unsafe {
-                let w = _mm_loadu_si128(bits.as_ptr().add(2 * q).cast());
-                let mut i = [0u32; 4];
-                _mm_storeu_si128(i.as_mut_ptr().cast(), _mm_srli_epi32::<20>(w));
-                let f = _mm256_mul_pd(_mm256_cvtepi32_pd(_mm_and_si128(w, low)), unit);
-                let i = i.map(|v| v as usize & (Self::STEPS - 1));
-                let lo = _mm256_set_pd(self.q[i[3]], self.q[i[2]], self.q[i[1]], self.q[i[0]]);
-                let hi = _mm256_set_pd(
-                    self.q[i[3] + 1],
-                    self.q[i[2] + 1],
-                    self.q[i[1] + 1],
-                    self.q[i[0] + 1],
-                );
-                let p = out.as_mut_ptr().add(4 * q);
-                _mm256_storeu_pd(
-                    p,
-                    _mm256_add_pd(lo, _mm256_mul_pd(f, _mm256_sub_pd(hi, lo))),
-                );
-                for (l, &il) in i.iter().enumerate() {
-                    if il == 0 {
-                        *p.add(l) = -tail(rng, edge);
-                    } else if il == Self::STEPS - 1 {
-                        *p.add(l) = tail(rng, edge);
-                    }
-                }
-            }
+            let z = self.quad_avx2(rng, [bits[2 * q], bits[2 * q + 1]]);
+            // SAFETY: 4q + 4 ≤ out.len().
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr().add(4 * q), z) };
         }
         quads * 4
+    }
+
+    /// The four draws of two words of random bits (low half first), tail draws from `rng` in
+    /// lane order: [`QuantileNormal::fill`]'s values four at a time.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn quad_avx2(&self, rng: &mut ChaCha8Rng, bits: [u64; 2]) -> std::arch::x86_64::__m256d {
+        use std::arch::x86_64::*;
+        // SAFETY: `bits` is 16 bytes; `i` four u32s.
+        let w = unsafe { _mm_loadu_si128(bits.as_ptr().cast()) };
+        let mut i = [0u32; 4];
+        unsafe { _mm_storeu_si128(i.as_mut_ptr().cast(), _mm_srli_epi32::<20>(w)) };
+        let f = _mm256_mul_pd(
+            _mm256_cvtepi32_pd(_mm_and_si128(w, _mm_set1_epi32(0xf_ffff))),
+            _mm256_set1_pd(1.0 / (1u64 << 20) as f64),
+        );
+        let i = i.map(|v| v as usize & (Self::STEPS - 1));
+        let lo = _mm256_set_pd(self.q[i[3]], self.q[i[2]], self.q[i[1]], self.q[i[0]]);
+        let hi = _mm256_set_pd(
+            self.q[i[3] + 1],
+            self.q[i[2] + 1],
+            self.q[i[1] + 1],
+            self.q[i[0] + 1],
+        );
+        let z = _mm256_add_pd(lo, _mm256_mul_pd(f, _mm256_sub_pd(hi, lo)));
+        if i.iter().all(|&v| v != 0 && v != Self::STEPS - 1) {
+            return z;
+        }
+        let mut zs = [0f64; 4];
+        // SAFETY: four f64s.
+        unsafe { _mm256_storeu_pd(zs.as_mut_ptr(), z) };
+        let edge = self.q[Self::STEPS - 1];
+        for (zl, &il) in zs.iter_mut().zip(&i) {
+            if il == 0 {
+                *zl = -tail(rng, edge);
+            } else if il == Self::STEPS - 1 {
+                *zl = tail(rng, edge);
+            }
+        }
+        // SAFETY: four f64s.
+        unsafe { _mm256_loadu_pd(zs.as_ptr()) }
     }
 }
 
 thread_local! {
     /// A thread's random bits for [`QuantileNormal::fill`], reused.
     static BITS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// One block of random bits from `rng` for `draws` draws of [`QuantileNormal`] (32 bits a
+/// draw), handed to `f` with the generator (for the tail draws, which come after the block).
+pub fn with_bits<T>(
+    rng: &mut ChaCha8Rng,
+    draws: usize,
+    f: impl FnOnce(&[u64], &mut ChaCha8Rng) -> T,
+) -> T {
+    let mut bits = BITS.take();
+    fill_bits(rng, draws, &mut bits);
+    let out = f(&bits, rng);
+    BITS.set(bits);
+    out
+}
+
+/// `bits` = the block of random bits [`with_bits`] hands on.
+fn fill_bits(rng: &mut ChaCha8Rng, draws: usize, bits: &mut Vec<u64>) {
+    bits.clear();
+    bits.resize(draws.div_ceil(2), 0);
+    rng.fill(&mut bits[..]);
 }
 
 /// A standard normal draw beyond `a` > 0 (Marsaglia 1964): x = −ln(u₁)/a, y = −ln(u₂) until

@@ -145,39 +145,46 @@ impl Srgb8 {
     fn levels_avx2(&self, values: &[f64], out: &mut [f32]) -> usize {
         use std::arch::x86_64::*;
         let quads = values.len().min(out.len()) / 4;
-        let (zero, scale, top) = (
-            _mm256_setzero_pd(),
-            _mm256_set1_pd(Self::BUCKETS as f64),
-            _mm256_set1_pd((Self::BUCKETS - 1) as f64),
-        );
         for q in 0..quads {
-            // SAFETY: q·4 + 4 ≤ the length of both slices; `b` four i32s.
-            unsafe {
-                let v = _mm256_loadu_pd(values.as_ptr().add(q * 4));
-                // v ≤ 0 and NaN: code 0. The bucket ⌊4096 v⌋, capped (NaN → 0 by max_pd).
-                let valid = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(v, zero));
-                let t = _mm256_min_pd(_mm256_max_pd(_mm256_mul_pd(v, scale), zero), top);
-                let mut b = [0i32; 4];
-                _mm_storeu_si128(b.as_mut_ptr().cast(), _mm256_cvttpd_epi32(t));
-                let b = b.map(|x| x as usize & (Self::BUCKETS - 1));
-                let step = _mm256_set_pd(
-                    self.step[b[3]],
-                    self.step[b[2]],
-                    self.step[b[1]],
-                    self.step[b[0]],
-                );
-                let up = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, step));
-                for l in 0..4 {
-                    let c = if valid >> l & 1 == 1 {
-                        self.first[b[l]] + (up >> l & 1) as u8
-                    } else {
-                        0
-                    };
-                    out[q * 4 + l] = c as f32 / 255.0;
-                }
-            }
+            // SAFETY: q·4 + 4 ≤ values.len().
+            let v = unsafe { _mm256_loadu_pd(values.as_ptr().add(q * 4)) };
+            out[q * 4..q * 4 + 4].copy_from_slice(&self.levels4_avx2(v));
         }
         quads * 4
+    }
+
+    /// `code(v) as f32 / 255.0` of four values.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn levels4_avx2(&self, v: std::arch::x86_64::__m256d) -> [f32; 4] {
+        use std::arch::x86_64::*;
+        let zero = _mm256_setzero_pd();
+        // v ≤ 0 and NaN: code 0. The bucket ⌊4096 v⌋, capped (NaN → 0 by max_pd).
+        let valid = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(v, zero));
+        let t = _mm256_min_pd(
+            _mm256_max_pd(_mm256_mul_pd(v, _mm256_set1_pd(Self::BUCKETS as f64)), zero),
+            _mm256_set1_pd((Self::BUCKETS - 1) as f64),
+        );
+        let mut b = [0i32; 4];
+        // SAFETY: four i32s.
+        unsafe { _mm_storeu_si128(b.as_mut_ptr().cast(), _mm256_cvttpd_epi32(t)) };
+        let b = b.map(|x| x as usize & (Self::BUCKETS - 1));
+        let step = _mm256_set_pd(
+            self.step[b[3]],
+            self.step[b[2]],
+            self.step[b[1]],
+            self.step[b[0]],
+        );
+        let up = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, step));
+        std::array::from_fn(|l| {
+            let c = if valid >> l & 1 == 1 {
+                self.first[b[l]] + (up >> l & 1) as u8
+            } else {
+                0
+            };
+            c as f32 / 255.0
+        })
     }
 }
 

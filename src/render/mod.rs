@@ -2,7 +2,9 @@
 //! frame (`pose`), a camera that projects the posed mesh (orthographic as DECA, or
 //! perspective), a z-buffer rasteriser (`raster`), and a shading pass that interpolates UV and
 //! normal per sample, asks the caller for the albedo at that UV (linear RGB: the pulse lives
-//! there, before shading) and multiplies it by 9-coefficient SH shading (`sh`).
+//! there, before shading) and multiplies it by 9-coefficient SH shading (`sh`). The pass runs in
+//! stages over a frame's covered samples (`Renderer::samples`, the caller's albedo,
+//! `Renderer::compose`), four samples at a time with AVX2 where the CPU has it (`simd`).
 //!
 //! Imports only the plumbing and `physics` (the sRGB curve); `scene` holds its `[render]`
 //! table and `video::synthesize` drives it.
@@ -205,45 +207,53 @@ impl Renderer<'_> {
     pub fn compose(&self, samples: &Samples, colours: &[[f64; 3]], on_skin: &[bool]) -> Frame {
         let s = self.supersample.max(1);
         let n = self.side;
+        // One sample's colour and whether it is skin that faces the camera.
+        let sample = |q: usize, bg: [f64; 3]| -> ([f64; 3], bool) {
+            let slot = samples.slot[q];
+            if slot == NONE {
+                return (bg, false);
+            }
+            let j = slot as usize;
+            let shading = samples.shading[j];
+            if on_skin[j] {
+                let a = colours[j];
+                (
+                    [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
+                    samples.facing[j],
+                )
+            } else {
+                let a = self.non_skin;
+                (
+                    [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
+                    false,
+                )
+            }
+        };
+        let background = |p: usize| match self.background_image {
+            Some(img) => [img[p * 3], img[p * 3 + 1], img[p * 3 + 2]],
+            None => self.background,
+        };
+        let weight = 1.0 / (s * s) as f64;
         // Filled in order (no zeroing pass: 128² RGB f64 is past the allocator's mmap threshold).
         let mut rgb = Vec::with_capacity(n * n * 3);
         let mut skin = Vec::with_capacity(n * n);
-        let weight = 1.0 / (s * s) as f64;
+        if s == 1 {
+            // One sample a pixel: the pixel is its sample (0 + c · 1, as the average below).
+            for p in 0..n * n {
+                let (c, on) = sample(p, background(p));
+                rgb.extend(c.map(|v| 0.0 + v * weight));
+                skin.push(on);
+            }
+            return Frame { rgb, skin };
+        }
         for py in 0..n {
             for px in 0..n {
-                let bg = match self.background_image {
-                    Some(img) => {
-                        let i = (py * n + px) * 3;
-                        [img[i], img[i + 1], img[i + 2]]
-                    }
-                    None => self.background,
-                };
+                let bg = background(py * n + px);
                 let (mut acc, mut all_skin) = ([0.0; 3], true);
                 for sy in 0..s {
                     for sx in 0..s {
-                        let q = (py * s + sy) * samples.side + px * s + sx;
-                        let slot = samples.slot[q];
-                        let (c, on_skin) = if slot == NONE {
-                            (bg, false)
-                        } else {
-                            let j = slot as usize;
-                            let shading = samples.shading[j];
-                            match on_skin[j].then_some(colours[j]) {
-                                Some(a) => (
-                                    [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
-                                    samples.facing[j],
-                                ),
-                                None => (
-                                    [
-                                        self.non_skin[0] * shading[0],
-                                        self.non_skin[1] * shading[1],
-                                        self.non_skin[2] * shading[2],
-                                    ],
-                                    false,
-                                ),
-                            }
-                        };
-                        all_skin &= on_skin;
+                        let (c, on) = sample((py * s + sy) * samples.side + px * s + sx, bg);
+                        all_skin &= on;
                         for ch in 0..3 {
                             acc[ch] += c[ch] * weight;
                         }

@@ -250,17 +250,32 @@ fn add_noise_avx2(
         // SAFETY: q·4 + 4 ≤ the length of both slices.
         unsafe {
             let p = values.as_mut_ptr().add(q * 4);
-            let g = _mm256_mul_pd(_mm256_loadu_pd(p), gain);
-            // g.max(0.0): max_pd gives its second operand for NaN, as `max` does.
-            let var = _mm256_add_pd(
-                _mm256_div_pd(_mm256_max_pd(g, _mm256_setzero_pd()), full_well),
-                read_var,
-            );
             let zq = _mm256_loadu_pd(z.as_ptr().add(q * 4));
-            _mm256_storeu_pd(p, _mm256_add_pd(g, _mm256_mul_pd(_mm256_sqrt_pd(var), zq)));
+            _mm256_storeu_pd(p, noise4(_mm256_loadu_pd(p), zq, gain, full_well, read_var));
         }
     }
     quads * 4
+}
+
+/// [`add_noise`]'s formula on four values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn noise4(
+    v: std::arch::x86_64::__m256d,
+    z: std::arch::x86_64::__m256d,
+    gain: std::arch::x86_64::__m256d,
+    full_well: std::arch::x86_64::__m256d,
+    read_var: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let g = _mm256_mul_pd(v, gain);
+    // g.max(0.0): max_pd gives its second operand for NaN, as `max` does.
+    let var = _mm256_add_pd(
+        _mm256_div_pd(_mm256_max_pd(g, _mm256_setzero_pd()), full_well),
+        read_var,
+    );
+    _mm256_add_pd(g, _mm256_mul_pd(_mm256_sqrt_pd(var), z))
 }
 
 /// The mask a pulse tool should average over: the source mask, eroded by the motion bound.
