@@ -372,6 +372,25 @@ fn bad_ppg_files_name_the_file_and_line() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("full_well"), "{}", stderr(&o));
+    // So is an unknown noise generator, with the two there are.
+    std::fs::write(&scene, "[video.noise]\ngenerator = \"fast\"\n").unwrap();
+    let out = tmp.path().join("y");
+    let o = synth(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--ppg",
+        "synthetic:hr=70",
+        "--seconds",
+        "1",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("fast") && e.contains("ziggurat"), "{e}");
+    assert!(!out.exists());
 }
 
 #[test]
