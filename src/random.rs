@@ -178,23 +178,18 @@ thread_local! {
 
 /// One block of random bits from `rng` for `draws` draws of [`QuantileNormal`] (32 bits a
 /// draw), handed to `f` with the generator (for the tail draws, which come after the block).
-pub fn with_bits<T>(
+fn with_bits<T>(
     rng: &mut ChaCha8Rng,
     draws: usize,
     f: impl FnOnce(&[u64], &mut ChaCha8Rng) -> T,
 ) -> T {
     let mut bits = BITS.take();
-    fill_bits(rng, draws, &mut bits);
-    let out = f(&bits, rng);
-    BITS.set(bits);
-    out
-}
-
-/// `bits` = the block of random bits [`with_bits`] hands on.
-fn fill_bits(rng: &mut ChaCha8Rng, draws: usize, bits: &mut Vec<u64>) {
     bits.clear();
     bits.resize(draws.div_ceil(2), 0);
     rng.fill(&mut bits[..]);
+    let out = f(&bits, rng);
+    BITS.set(bits);
+    out
 }
 
 /// A standard normal draw beyond `a` > 0 (Marsaglia 1964): x = −ln(u₁)/a, y = −ln(u₂) until

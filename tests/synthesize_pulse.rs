@@ -355,38 +355,29 @@ fn bad_ppg_files_name_the_file_and_line() {
             "case {i}: {e}"
         );
     }
-    // A scene with an unknown effect key is named.
+    // A scene with an unknown effect key is named, and so is an unknown noise generator, with
+    // the two there are; neither writes anything.
     let scene = tmp.path().join("s.toml");
-    std::fs::write(&scene, "[video.noise]\nfull_well = 3\n").unwrap();
-    let o = synth(&[
-        "--truth",
-        truth.to_str().unwrap(),
-        "--ppg",
-        "synthetic:hr=70",
-        "--seconds",
-        "1",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--out",
-        tmp.path().join("x").to_str().unwrap(),
-    ]);
+    let with_scene = |toml: &str, out: &Path| {
+        std::fs::write(&scene, toml).unwrap();
+        synth(&[
+            "--truth",
+            truth.to_str().unwrap(),
+            "--ppg",
+            "synthetic:hr=70",
+            "--seconds",
+            "1",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let o = with_scene("[video.noise]\nfull_well = 3\n", &tmp.path().join("x"));
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("full_well"), "{}", stderr(&o));
-    // So is an unknown noise generator, with the two there are.
-    std::fs::write(&scene, "[video.noise]\ngenerator = \"fast\"\n").unwrap();
     let out = tmp.path().join("y");
-    let o = synth(&[
-        "--truth",
-        truth.to_str().unwrap(),
-        "--ppg",
-        "synthetic:hr=70",
-        "--seconds",
-        "1",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = with_scene("[video.noise]\ngenerator = \"fast\"\n", &out);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
     assert!(e.contains("fast") && e.contains("ziggurat"), "{e}");

@@ -147,10 +147,11 @@ impl Renderer<'_> {
         albedo: &A,
     ) -> Frame {
         let samples = self.samples(fragments, sh);
-        let colours: Vec<Option<[f64; 3]>> =
-            samples.uv.iter().map(|uv| albedo(uv[0], uv[1])).collect();
-        let on_skin: Vec<bool> = colours.iter().map(Option::is_some).collect();
-        let colours: Vec<[f64; 3]> = colours.iter().map(|c| c.unwrap_or_default()).collect();
+        let (colours, on_skin): (Vec<[f64; 3]>, Vec<bool>) = samples
+            .uv
+            .iter()
+            .map(|uv| albedo(uv[0], uv[1]).map_or(([0.0; 3], false), |c| (c, true)))
+            .unzip();
         self.compose(&samples, &colours, &on_skin)
     }
 
