@@ -240,10 +240,20 @@ impl Renderer<'_> {
         let mut skin = Vec::with_capacity(n * n);
         if s == 1 {
             // One sample a pixel: the pixel is its sample (0 + c · 1, as the average below).
+            // The background everywhere, then each covered sample written to its pixel, in one
+            // loop without branches (the mask's edges mispredict).
             for p in 0..n * n {
-                let (c, on) = sample(p, background(p));
-                rgb.extend(c.map(|v| 0.0 + v * weight));
-                skin.push(on);
+                rgb.extend(background(p).map(|v| 0.0 + v * weight));
+            }
+            skin.resize(n * n, false);
+            for (j, &q) in samples.order.iter().enumerate() {
+                let (on, shading) = (on_skin[j], samples.shading[j]);
+                let a = if on { colours[j] } else { self.non_skin };
+                let p = q as usize;
+                for c in 0..3 {
+                    rgb[p * 3 + c] = 0.0 + a[c] * shading[c] * weight;
+                }
+                skin[p] = on & samples.facing[j];
             }
             return Frame { rgb, skin };
         }

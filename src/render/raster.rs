@@ -185,20 +185,19 @@ impl RowSetup {
         let sx = _mm256_set_pd(x + 3.0 + 0.5, x + 2.0 + 0.5, x + 1.0 + 0.5, x + 0.5);
         let zero = _mm256_setzero_pd();
         let mut outside = zero;
-        let mut l = [zero; 3];
-        for (i, li) in l.iter_mut().enumerate() {
-            let w = _mm256_sub_pd(
+        let mut w = [zero; 3];
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi = _mm256_sub_pd(
                 _mm256_set1_pd(self.row[i]),
                 _mm256_mul_pd(
                     _mm256_set1_pd(self.dy[i]),
                     _mm256_sub_pd(sx, _mm256_set1_pd(self.ax[i])),
                 ),
             );
-            outside = _mm256_or_pd(outside, _mm256_cmp_pd::<_CMP_LT_OQ>(w, zero));
+            outside = _mm256_or_pd(outside, _mm256_cmp_pd::<_CMP_LT_OQ>(*wi, zero));
             if !self.owns[i] {
-                outside = _mm256_or_pd(outside, _mm256_cmp_pd::<_CMP_EQ_OQ>(w, zero));
+                outside = _mm256_or_pd(outside, _mm256_cmp_pd::<_CMP_EQ_OQ>(*wi, zero));
             }
-            *li = _mm256_div_pd(w, _mm256_set1_pd(self.area));
         }
         let bits = !(_mm256_movemask_pd(outside) as u32) & 0xf;
         if bits == 0 {
@@ -208,6 +207,8 @@ impl RowSetup {
                 depth: [0.0; 4],
             };
         }
+        // The barycentrics only for a chunk with a sample inside.
+        let l = w.map(|wi| _mm256_div_pd(wi, _mm256_set1_pd(self.area)));
         let d = self.d.map(|v| _mm256_set1_pd(v));
         let (b, depth) = if self.perspective {
             let q = [0, 1, 2].map(|i| _mm256_div_pd(l[i], d[i]));
