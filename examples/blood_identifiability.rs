@@ -109,7 +109,8 @@ fn run_fits(
                 u_blood: start.u_blood.clone().mul_scalar(s.cbrt()).clamp(0.0, 1.0),
                 ..start.clone()
             };
-            let (fitted, sse) = refine_scene(decoder, input, target.clone(), mask.clone(), steps)?;
+            let (fitted, sse) =
+                refine_scene(decoder, input, target.clone(), mask.clone(), steps, &[])?;
             let fb = to_vec(decoder.forward(fitted)?.fblood);
             fits[k].sse.extend(sse);
             fits[k].fblood.extend(fb.chunks(pixels).map(|c| c.to_vec()));
@@ -350,6 +351,7 @@ fn blind_start(
             joint_steps: 8,
             stride: 1,
         },
+        &[],
     )?;
-    Ok(refine_scene(decoder, found, target.clone(), mask.clone(), 30)?.0)
+    Ok(refine_scene(decoder, found, target.clone(), mask.clone(), 30, &[])?.0)
 }

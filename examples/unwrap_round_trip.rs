@@ -7,10 +7,13 @@
 //! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
 //! visible pixels (the run's size; a pixel is visible when every texel under it was kept).
 //!
-//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET]
+//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT]
 //!
 //! SH_PRESET (default `side`): the photo's light, e.g. `ambient` for shading that is the same
 //! everywhere (what is lost to the lighting estimate, against what is lost to the unwrap itself).
+//! FIT (default `colour`): `shading` decomposes both albedos as `synthesize --photo` does
+//! (`Decomposer::photo_fit`); `WEIGHT[,PRIOR]` sets `Fit::luminance_weight` (and
+//! `Fit::camera_prior`).
 
 use std::path::Path;
 
@@ -59,10 +62,26 @@ fn within(a: &mut Agreement, pred: &[f32], truth: &[f32], inside: &[usize]) {
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.is_empty() {
-        bail!("usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET]");
+        bail!(
+            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|shading|WEIGHT[,PRIOR]]"
+        );
     }
     let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
     dec.exposure_rounds = args.get(1).map(|v| v.parse()).transpose()?.unwrap_or(0);
+    match args.get(3).map(String::as_str) {
+        None | Some("colour") => {}
+        Some("shading") => dec.photo_fit(),
+        Some(other) => {
+            let (a, p) = other.split_once(',').unwrap_or((other, "0"));
+            match (a.parse::<f64>(), p.parse::<f64>()) {
+                (Ok(a), Ok(p)) if (0.0..=1.0).contains(&a) && p >= 0.0 => {
+                    dec.refine.fit.luminance_weight = a;
+                    dec.refine.fit.camera_prior = p;
+                }
+                _ => bail!("FIT: `colour`, `shading`, WEIGHT or WEIGHT,PRIOR, got `{other}`"),
+            }
+        }
+    }
     let s = dec.cfg.data.size;
     let sim = Simulator::new(N, &Scene::default())?.with_layout(Layout::Mesh)?;
     let mesh = Mesh::canonical()?;

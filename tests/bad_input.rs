@@ -543,6 +543,37 @@ fn bad_input_is_refused_clearly_and_leaves_nothing() {
             &[&o("d10")],
         ),
         case(
+            "decompose luminance weight out of range",
+            &[
+                "decompose",
+                "--checkpoint",
+                &run,
+                "--input",
+                &f.s("grey.png"),
+                "--luminance-weight",
+                "1.5",
+                "--out",
+                &o("d11"),
+            ],
+            &["--luminance-weight", "[0, 1]", "1.5"],
+            &[&o("d11")],
+        ),
+        case(
+            "decompose negative camera prior",
+            &[
+                "decompose",
+                "--checkpoint",
+                &run,
+                "--input",
+                &f.s("grey.png"),
+                "--camera-prior=-1",
+                "--out",
+                &o("d12"),
+            ],
+            &["--camera-prior", "≥ 0", "-1"],
+            &[&o("d12")],
+        ),
+        case(
             "decompose existing output",
             &[
                 "decompose",

@@ -54,6 +54,7 @@ fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f
         photo: None,
         landmarks: None,
         exposure: None,
+        photo_fit: Default::default(),
         scene: Some(manifest_dir().join("configs/video_face.toml")),
         seed: Some(seed),
         fps: 30.0,

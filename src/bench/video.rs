@@ -270,6 +270,7 @@ pub fn pulse_round_trip(
         photo: None,
         landmarks: None,
         exposure: None,
+        photo_fit: Default::default(),
         scene: Some(configs.join(format!("{scene}.toml"))),
         seed: Some(seed),
         fps: 30.0,

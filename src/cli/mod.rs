@@ -173,6 +173,17 @@ pub struct DecomposeArgs {
     /// decompositions): for real textures, brighter or darker than the decoder's scale.
     #[arg(long)]
     pub exposure: Option<usize>,
+    /// The final map steps' weight on each pixel's brightness against its chromaticity, in
+    /// [0, 1] (default 1, the paper's L2; 0: a free grey shading per pixel, as BioFaceNet's
+    /// photo scene has): for a photo's unwrapped albedo, whose shading the SH light did not
+    /// all take out (`synthesize --photo` uses 0). The light and camera fit is unchanged.
+    #[arg(long)]
+    pub luminance_weight: Option<f64>,
+    /// Weight of the camera prior ‖b‖² in the light and camera fit, against the image's
+    /// squared colour error (the training loss's w_camera_prior / w_appearance is 0.1 for the
+    /// default run). Default 0: the colour alone.
+    #[arg(long)]
+    pub camera_prior: Option<f64>,
 }
 
 /// How `evaluate` and `decompose` decode a run's predictions.
@@ -230,6 +241,11 @@ pub struct SynthesizeArgs {
     /// Exposure search rounds for the photo's decomposition (see `decompose --exposure`).
     #[arg(long, requires = "photo", default_value_t = crate::video::synthesize::photo::DEFAULT_EXPOSURE_ROUNDS)]
     pub exposure: usize,
+    /// How the photo's albedo is decomposed: `shading` (default) fits the maps up to a free
+    /// per-pixel grey shading (`decompose --luminance-weight 0`); `colour` fits the colour as
+    /// it is (the paper's L2).
+    #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Shading)]
+    pub photo_fit: crate::video::synthesize::plan::PhotoFit,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     #[arg(long, default_value_t = 70.0)]
@@ -449,6 +465,8 @@ fn decompose(a: DecomposeArgs, backend: Backend) -> Result<()> {
             scene_steps: a.decode.refine_scene,
             scene: a.decode.scene.as_deref().map(Scene::load).transpose()?,
             exposure_rounds: a.exposure,
+            luminance_weight: a.luminance_weight,
+            camera_prior: a.camera_prior,
         },
         backend,
         is_tty(),
@@ -506,6 +524,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         albedo: a.albedo,
         checkpoint: a.checkpoint,
         exposure: a.photo.is_some().then_some(a.exposure),
+        photo_fit: a.photo_fit,
         photo: a.photo,
         landmarks: a.landmarks,
         scene: a.scene,

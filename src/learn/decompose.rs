@@ -73,6 +73,10 @@ pub struct Overrides {
     pub scene: Option<crate::scene::Scene>,
     /// Rounds of the exposure search.
     pub exposure_rounds: Option<usize>,
+    /// The final map steps' weight on brightness (`refine::Fit::luminance_weight`).
+    pub luminance_weight: Option<f64>,
+    /// The camera prior's weight in the light and camera fit (`refine::Fit::camera_prior`).
+    pub camera_prior: Option<f64>,
 }
 
 impl Decomposer {
@@ -90,6 +94,7 @@ impl Decomposer {
                 scene: cfg.model.refine_scene_steps,
                 maps: cfg.model.refine_steps,
                 search: cfg.model.search,
+                fit: Default::default(),
             },
             cfg,
             model,
@@ -97,6 +102,13 @@ impl Decomposer {
             device,
             exposure_rounds: 0,
         })
+    }
+
+    /// The fit for a photo's unwrapped albedo (`synthesize --photo`): the final map steps
+    /// weigh brightness by `PHOTO_LUMINANCE_WEIGHT` (what the SH light did not take out goes to
+    /// a per-pixel shading; README: the sample photo and the round trip per type).
+    pub fn photo_fit(&mut self) {
+        self.refine.fit.luminance_weight = PHOTO_LUMINANCE_WEIGHT;
     }
 
     /// Decode under `scene` instead of the run's (same kind): what it fixes replaces the
@@ -180,7 +192,8 @@ impl Decomposer {
         let g = best_lg.exp2();
         best.exposure_gain = g;
         best.recon_hwc.iter_mut().for_each(|v| *v *= g);
-        best.params["reconstruction"] = reconstruction(rgb, &best.recon_hwc, mask);
+        best.params["reconstruction"] =
+            reconstruction(rgb, &best.recon_hwc, mask, self.refine.fit.luminance_weight);
         best.params["exposure"] = json!({
             "gain": g,
             "search_rounds": self.exposure_rounds,
@@ -247,7 +260,7 @@ impl Decomposer {
         let bands = decoder.grid.len();
         let params = json!({
             "source": file.display().to_string(),
-            "reconstruction": reconstruction(&given, &recon_hwc, &mask),
+            "reconstruction": reconstruction(&given, &recon_hwc, &mask, self.refine.fit.luminance_weight),
             "light": {
                 "weights": dec.light_weights.map(to_vec).map(|w| ILLUMINANT_NAMES.iter().zip(w).map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()),
                 "cct_k": dec.cct.map(to_vec).map(|c| c[0]),
@@ -265,6 +278,7 @@ impl Decomposer {
                       "size": size },
             "run": self.run.display().to_string(),
             "refine_steps": { "scene": self.refine.scene, "maps": self.refine.maps },
+            "fit": { "luminance_weight": self.refine.fit.luminance_weight, "camera_prior": self.refine.fit.camera_prior },
             "seed": cfg.seed,
             "versions": crate::io::versions(),
         });
@@ -289,23 +303,49 @@ impl Decomposer {
     }
 }
 
-/// The reconstruction's fit over the mask: PSNR (linear RGB, peak 1) and relative error.
-fn reconstruction(x: &[f32], r: &[f64], mask: &[f32]) -> serde_json::Value {
+/// The reconstruction's fit over the mask: PSNR (linear RGB, peak 1) and relative error; for
+/// a fit with `luminance_weight` α < 1, also with the per-pixel grey shading that fit allows
+/// (s = (ŝ + μ) / (1 + μ), ŝ = ⟨r, x⟩ / ⟨r, r⟩, μ = α / (1 − α): the least error with the
+/// penalty μ·|r|²·(s − 1)²).
+fn reconstruction(x: &[f32], r: &[f64], mask: &[f32], alpha: f64) -> serde_json::Value {
     let n = mask.len();
-    let (mut se, mut count) = (0.0, 0usize);
-    for k in (0..n).filter(|&k| mask[k] > 0.5) {
-        for c in 0..3 {
-            se += (x[c * n + k] as f64 - r[k * 3 + c]).powi(2);
-            count += 1;
-        }
-    }
-    let mse = se / count.max(1) as f64;
-    json!({
-        "psnr_db_linear": (count > 0 && mse > 0.0).then(|| -10.0 * mse.log10()),
+    let inside: Vec<usize> = (0..n).filter(|&k| mask[k] > 0.5).collect();
+    let psnr = |shading: &dyn Fn(usize) -> f64| {
+        let se: f64 = inside
+            .iter()
+            .map(|&k| {
+                let s = shading(k);
+                (0..3)
+                    .map(|c| (x[c * n + k] as f64 - s * r[k * 3 + c]).powi(2))
+                    .sum::<f64>()
+            })
+            .sum();
+        let mse = se / (3 * inside.len()).max(1) as f64;
+        (!inside.is_empty() && mse > 0.0).then(|| -10.0 * mse.log10())
+    };
+    let mut out = json!({
+        "psnr_db_linear": psnr(&|_| 1.0),
         "relative_error": relative_error(x, r, mask),
-        "pixels": count / 3,
-    })
+        "pixels": inside.len(),
+    });
+    if alpha < 1.0 {
+        let mu = alpha.max(0.0) / (1.0 - alpha);
+        let shading = |k: usize| {
+            let (xr, rr) = (0..3).fold((0.0, 0.0), |(a, b), c| {
+                let v = r[k * 3 + c];
+                (a + x[c * n + k] as f64 * v, b + v * v)
+            });
+            let free = if rr > 0.0 { (xr / rr).max(0.0) } else { 0.0 };
+            (free + mu) / (1.0 + mu)
+        };
+        out["psnr_db_linear_with_shading"] = json!(psnr(&shading));
+        out["luminance_weight"] = json!(alpha);
+    }
+    out
 }
+
+/// `Fit::luminance_weight` of a photo's decomposition (`Decomposer::photo_fit`).
+pub const PHOTO_LUMINANCE_WEIGHT: f64 = 0.01;
 
 /// Relative errors this close to the least count as equal in the exposure search (5 %).
 pub const EXPOSURE_TIE: f64 = 0.05;
@@ -349,6 +389,24 @@ pub fn decompose(
     }
     if let Some(rounds) = overrides.exposure_rounds {
         dec.exposure_rounds = rounds;
+    }
+    if let Some(a) = overrides.luminance_weight {
+        if !(0.0..=1.0).contains(&a) {
+            return Err(Error::invalid(
+                "--luminance-weight",
+                format!("a weight in [0, 1], got {a}"),
+            ));
+        }
+        dec.refine.fit.luminance_weight = a;
+    }
+    if let Some(w) = overrides.camera_prior {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(Error::invalid(
+                "--camera-prior",
+                format!("a finite weight ≥ 0, got {w}"),
+            ));
+        }
+        dec.refine.fit.camera_prior = w;
     }
     let (files, mask_dir): (Vec<PathBuf>, Option<PathBuf>) = if input.is_dir() {
         (dataset_images(input)?, Some(input.join("mask")))

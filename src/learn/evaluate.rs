@@ -674,6 +674,7 @@ pub fn evaluate_run(
             scene: opts.refine_scene.unwrap_or(cfg.model.refine_scene_steps),
             maps: opts.refine.unwrap_or(cfg.model.refine_steps),
             search: cfg.model.search,
+            fit: Default::default(),
         },
     )
 }

@@ -14,6 +14,7 @@ use burn::tensor::Tensor;
 
 use crate::decoder::{Decoder, DecoderInput, DecoderOutput};
 use crate::error::Result;
+pub use crate::learn::refine::maps::Fit;
 use crate::learn::refine::maps::refine;
 pub use crate::learn::refine::scene::Search;
 use crate::learn::refine::scene::{refine_scene, search_scene};
@@ -22,12 +23,16 @@ pub mod maps;
 pub mod scene;
 
 /// How many refinement steps of each kind (see `ModelConfig::refine_steps`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Steps {
     pub scene: usize,
     pub maps: usize,
     /// The coarse light and camera search that comes before the `scene` steps.
     pub search: Search,
+    /// How the final per-pixel map steps compare colours (`Fit::luminance_weight`; the light
+    /// and camera fit always compares them as they are) and the camera prior: the paper's L2
+    /// alone by default; `synthesize --photo` and `decompose --luminance-weight` set them.
+    pub fit: Fit,
 }
 
 /// Maps-only steps at full resolution after a subsampled light and camera fit, at least: the
@@ -48,6 +53,28 @@ fn subsample_input(input: &DecoderInput, idx: &Tensor<1, burn::tensor::Int>) -> 
     }
 }
 
+/// Each image's camera prior weight for a fit on `fitted` (its mask, maybe subsampled) of an
+/// image whose full mask is `full`: `fit.camera_prior` times the share of its masked pixels the
+/// fit sees (so the prior weighs against the colour error as over the whole image). Empty
+/// without a prior.
+fn prior_weights(fit: Fit, fitted: &Tensor<4>, full: &Tensor<4>) -> Vec<f64> {
+    if fit.camera_prior <= 0.0 {
+        return Vec::new();
+    }
+    let count = |m: &Tensor<4>| crate::decoder::to_vec(m.clone().sum_dims(&[1, 2, 3]));
+    count(fitted)
+        .iter()
+        .zip(count(full))
+        .map(|(&a, b)| {
+            if b > 0.0 {
+                fit.camera_prior * a as f64 / b as f64
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// The light and camera `search_scene` and `steps.scene` joint steps find, on a subsample of
 /// the pixels (`Search::stride`); the returned input has the full-resolution maps of `input`
 /// with the found light and camera, and how many subsampled pixels a side the fit used.
@@ -61,11 +88,24 @@ fn fit_scene(
     let [_, _, h, w] = target.dims();
     let stride = steps.search.stride.min(h.min(w) / 16).max(1);
     if stride == 1 {
-        let found = search_scene(decoder, input, target.clone(), mask.clone(), steps.search)?;
-        return Ok((
-            refine_scene(decoder, found, target.clone(), mask.clone(), steps.scene)?.0,
-            1,
-        ));
+        let prior = prior_weights(steps.fit, mask, mask);
+        let found = search_scene(
+            decoder,
+            input,
+            target.clone(),
+            mask.clone(),
+            steps.search,
+            &prior,
+        )?;
+        let fitted = refine_scene(
+            decoder,
+            found,
+            target.clone(),
+            mask.clone(),
+            steps.scene,
+            &prior,
+        )?;
+        return Ok((fitted.0, 1));
     }
     let side = h.min(w).div_ceil(stride);
     let offsets: Vec<i64> = (0..side)
@@ -77,6 +117,7 @@ fn fit_scene(
     );
     let sub4 = |t: &Tensor<4>| t.clone().select(2, idx.clone()).select(3, idx.clone());
     let (sub_target, sub_mask) = (sub4(target), sub4(mask));
+    let prior = prior_weights(steps.fit, &sub_mask, mask);
     let sub = subsample_input(&input, &idx);
     let found = search_scene(
         decoder,
@@ -84,8 +125,9 @@ fn fit_scene(
         sub_target.clone(),
         sub_mask.clone(),
         steps.search,
+        &prior,
     )?;
-    let fitted = refine_scene(decoder, found, sub_target, sub_mask, steps.scene)?.0;
+    let fitted = refine_scene(decoder, found, sub_target, sub_mask, steps.scene, &prior)?.0;
     Ok((
         DecoderInput {
             light_logits: fitted.light_logits,
@@ -118,7 +160,7 @@ pub fn refine_all(
     } else {
         (input, steps.maps)
     };
-    refine(decoder, input, target, mask, map_steps)
+    refine(decoder, input, (target, mask), map_steps, steps.fit)
 }
 
 #[cfg(test)]
@@ -163,9 +205,9 @@ mod tests {
         let (got, out) = refine(
             &dec,
             input(flat(), flat()),
-            target.clone(),
-            mask.clone(),
+            (target.clone(), mask.clone()),
             30,
+            Fit::default(),
         )
         .unwrap();
         let (gm, gb) = (to_vec(got.u_mel), to_vec(got.u_blood));
@@ -257,22 +299,109 @@ mod tests {
             shading: None,
             specular: None,
         };
-        // A target no maps can match exactly: saturated, black and grey pixels.
-        let v: Vec<f32> = (0..48).map(|k| [1.0, 0.0, 0.3][k % 3]).collect();
+        // A target no maps can match exactly: saturated, black and grey pixels, one pixel
+        // black in all three channels, one masked out.
+        let mut v: Vec<f32> = (0..48).map(|k| [1.0, 0.0, 0.3][k % 3]).collect();
+        for c in 0..3 {
+            v[c * 16 + 5] = 0.0;
+        }
         let target = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 4, 4]), &d);
-        let mask = Tensor::<4>::ones([1, 1, 4, 4], &d);
-        let per_px = |rgb: Tensor<4>| to_vec((rgb - target.clone()).powi_scalar(2).sum_dim(1));
-        let (_, before) = refine(&dec, input(), target.clone(), mask.clone(), 0).unwrap();
-        let (_, after) = refine(&dec, input(), target.clone(), mask, 8).unwrap();
-        let (b, a) = (per_px(before.linear_srgb), per_px(after.linear_srgb));
-        for k in 0..16 {
+        let mut m = vec![1f32; 16];
+        m[9] = 0.0;
+        let mask = Tensor::<4>::from_data(TensorData::new(m, [1, 1, 4, 4]), &d);
+        // The paper's L2, a partly free and a free shading.
+        for luminance_weight in [1.0, 0.3, 0.0] {
+            let fit = Fit {
+                luminance_weight,
+                ..Fit::default()
+            };
+            let per_px = |rgb: Tensor<4>| {
+                to_vec(maps::residual(fit, rgb, &target).powi_scalar(2).sum_dim(1))
+            };
+            let (_, before) =
+                refine(&dec, input(), (target.clone(), mask.clone()), 0, fit).unwrap();
+            let (got, after) =
+                refine(&dec, input(), (target.clone(), mask.clone()), 8, fit).unwrap();
+            let (b, a) = (per_px(before.linear_srgb), per_px(after.linear_srgb));
+            for k in 0..16 {
+                assert!(
+                    a[k].is_finite() && a[k] <= b[k] * (1.0 + 1e-5),
+                    "α {luminance_weight}, pixel {k}: {} > {}",
+                    a[k],
+                    b[k]
+                );
+            }
+            let (um, ub) = (to_vec(got.u_mel), to_vec(got.u_blood));
             assert!(
-                a[k].is_finite() && a[k] <= b[k] * (1.0 + 1e-5),
-                "pixel {k}: {} > {}",
-                a[k],
-                b[k]
+                um.iter()
+                    .chain(&ub)
+                    .all(|u| u.is_finite() && (0.0..=1.0).contains(u))
             );
         }
+    }
+
+    /// Maps decoded under a known light and camera, then shaded by a grey factor that varies
+    /// from pixel to pixel (0.6 to 1.4, as a photo's leftover shading): a free-shading fit
+    /// (`luminance_weight` 0) recovers the maps from a flat start; the paper's L2 takes the
+    /// shading for pigment.
+    #[test]
+    fn a_free_shading_fit_recovers_maps_under_a_per_pixel_shading() {
+        let d = Device::flex();
+        let scene = Scene::from_toml(
+            "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n",
+            Path::new("known.toml"),
+        )
+        .unwrap();
+        let dec = Decoder::new(&scene, &d).unwrap();
+        let um: Vec<f32> = (0..16).map(|k| 0.2 + 0.04 * k as f32).collect();
+        let ub: Vec<f32> = (0..16).map(|k| 0.9 - 0.04 * k as f32).collect();
+        let input = |m: Vec<f32>, b: Vec<f32>| DecoderInput {
+            u_mel: t3(m, &d),
+            u_blood: t3(b, &d),
+            light_logits: None,
+            camera_logits: None,
+            shading: None,
+            specular: None,
+        };
+        let albedo = dec
+            .forward(input(um.clone(), ub.clone()))
+            .unwrap()
+            .linear_srgb;
+        let shade: Vec<f32> = (0..16)
+            .map(|k| 0.6 + 0.8 * ((k * 7) % 16) as f32 / 15.0)
+            .collect();
+        let shade = Tensor::<4>::from_data(TensorData::new(shade, [1, 1, 4, 4]), &d);
+        let target = albedo * shade;
+        let mask = Tensor::<4>::ones([1, 1, 4, 4], &d);
+        let worst = |luminance_weight: f64| {
+            let fit = Fit {
+                luminance_weight,
+                ..Fit::default()
+            };
+            let flat = || vec![0.5; 16];
+            let (got, _) = refine(
+                &dec,
+                input(flat(), flat()),
+                (target.clone(), mask.clone()),
+                40,
+                fit,
+            )
+            .unwrap();
+            let (gm, gb) = (to_vec(got.u_mel), to_vec(got.u_blood));
+            (0..16).fold((0f32, 0f32), |(a, b), k| {
+                (a.max((gm[k] - um[k]).abs()), b.max((gb[k] - ub[k]).abs()))
+            })
+        };
+        let (mel_free, blood_free) = worst(0.0);
+        assert!(
+            mel_free < 1e-4 && blood_free < 1e-4,
+            "free shading: worst u_mel error {mel_free}, u_blood {blood_free}"
+        );
+        let (mel_l2, blood_l2) = worst(1.0);
+        assert!(
+            mel_l2.max(blood_l2) > 0.05,
+            "the L2 fit should take the shading for pigment: {mel_l2}, {blood_l2}"
+        );
     }
 
     /// The light and camera fitted on every 2nd pixel of a 32² image (`Search::stride`), the
@@ -334,6 +463,7 @@ mod tests {
                 joint_steps: 4,
                 stride: 2,
             },
+            fit: Fit::default(),
         };
         let (_, maps_only) =
             refine_all(&dec, guess(), target.clone(), mask.clone(), steps(0)).unwrap();

@@ -6,7 +6,7 @@ use burn::tensor::Tensor;
 
 use crate::decoder::{Decoder, DecoderInput, to_vec};
 use crate::error::Result;
-use crate::learn::refine::maps::{map_jacobian, refine, with_maps};
+use crate::learn::refine::maps::{Fit, map_jacobian, refine, with_maps};
 use crate::physics::skin::U_MIN;
 
 /// One image's light and camera logits as one vector: light (15) then camera (2), as the
@@ -34,13 +34,51 @@ fn with_globals(input: &DecoderInput, g: &[Tensor<2>]) -> DecoderInput {
     }
 }
 
-/// Each image's squared colour error over its masked pixels.
-fn image_sse(rgb: Tensor<4>, target: &Tensor<4>, mask: &Tensor<4>) -> Vec<f32> {
-    to_vec(
+/// Each image's camera prior, `prior[i]` · ‖b‖² (b = 6·sigmoid(z) − 3 from the camera logits
+/// z); None without one or where the scene fixes the camera.
+fn camera_penalty(input: &DecoderInput, prior: &[f64]) -> Option<Vec<f32>> {
+    if prior.iter().all(|&w| w <= 0.0) {
+        return None;
+    }
+    let z = input.camera_logits.as_ref()?;
+    let width = z.dims()[1];
+    let z = to_vec(z.clone().detach());
+    Some(
+        prior
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| {
+                let norm2: f64 = z[i * width..(i + 1) * width]
+                    .iter()
+                    .map(|&zi| {
+                        let b = 6.0 / (1.0 + (-(zi as f64)).exp()) - 3.0;
+                        b * b
+                    })
+                    .sum();
+                (w * norm2) as f32
+            })
+            .collect(),
+    )
+}
+
+/// Each image's fit error: its squared colour error over the mask, plus its camera prior
+/// (`prior`, per image; empty: none).
+fn image_error(
+    rgb: Tensor<4>,
+    (input, target, mask): (&DecoderInput, &Tensor<4>, &Tensor<4>),
+    prior: &[f64],
+) -> Vec<f32> {
+    let mut e = to_vec(
         ((rgb - target.clone()) * mask.clone())
             .powi_scalar(2)
             .sum_dims(&[1, 2, 3]),
-    )
+    );
+    if let Some(pen) = camera_penalty(input, prior) {
+        for (e, p) in e.iter_mut().zip(pen) {
+            *e += p;
+        }
+    }
+    e
 }
 
 /// Finite-difference step of the light and camera logits.
@@ -128,6 +166,21 @@ impl JointSystem {
             bb: to_vec(bb),
             c: to_vec(c),
             gg: to_vec(gg),
+        }
+    }
+
+    /// The camera prior (`camera_penalty`) in the normal equations: its residual √w_i · b and
+    /// Jacobian √w_i · db/dz on the camera logits, the last `width` of the K (w_i = `prior[i]`).
+    fn add_camera_prior(&mut self, z: &[f32], width: usize, prior: &[f64]) {
+        let k_total = self.k;
+        for (i, &w) in prior.iter().enumerate() {
+            for j in 0..width {
+                let s = 1.0 / (1.0 + (-(z[i * width + j] as f64)).exp());
+                let (b, db) = (6.0 * s - 3.0, 6.0 * s * (1.0 - s));
+                let k = k_total - width + j;
+                self.c[(i * k_total + k) * k_total + k] += (w * db * db) as f32;
+                self.gg[i * k_total + k] += (w * db * b) as f32;
+            }
         }
     }
 
@@ -250,8 +303,8 @@ fn accept(current: &mut [f32], cand: &[f32], mu: &mut [f64]) -> Vec<f32> {
 }
 
 /// Joint Levenberg–Marquardt steps on every pixel's maps *and* each image's light and camera
-/// logits (the scene's predicted ones), against the colour L2 alone (no camera prior: the
-/// logits are bounded by their sigmoids). The per-pixel blocks are eliminated (Schur
+/// logits (the scene's predicted ones), against the colour L2 plus each image's camera prior
+/// `prior[i]` · ‖b‖² (empty: the colour alone, the logits bounded by their sigmoids). The per-pixel blocks are eliminated (Schur
 /// complement), leaving a 17 × 17 system per image; one damping per image, a step kept only
 /// where it lowers that image's error. Each step costs 3 + (number of logits) decodes.
 /// Returns the refined input and each image's masked squared colour error there.
@@ -261,6 +314,7 @@ pub fn refine_scene(
     target: Tensor<4>,
     mask: Tensor<4>,
     steps: usize,
+    prior: &[f64],
 ) -> Result<(DecoderInput, Vec<f32>)> {
     let mut input = with_maps(
         &input,
@@ -273,9 +327,9 @@ pub fn refine_scene(
     let [n, _, h, w] = target.dims();
     let p = h * w;
     let device = target.device();
-    let sse = |rgb: Tensor<4>| image_sse(rgb, &target, &mask);
+    let err = |rgb: Tensor<4>, inp: &DecoderInput| image_error(rgb, (inp, &target, &mask), prior);
     let mut rgb = decode_detached(decoder, &input)?;
-    let mut current = sse(rgb.clone());
+    let mut current = err(rgb.clone(), &input);
     if k_total == 0 {
         return Ok((input, current));
     }
@@ -286,7 +340,10 @@ pub fn refine_scene(
         let (jm, jb) = (jm * mask.clone(), jb * mask.clone());
         let gmat = logit_jacobian(decoder, &input, &g, &rgb, &mask)?;
         let r = ((rgb.clone() - target.clone()) * mask.clone()).reshape([n, 3 * p, 1]);
-        let sys = JointSystem::build(jm, jb, gmat, r);
+        let mut sys = JointSystem::build(jm, jb, gmat, r);
+        if let (Some(z), false) = (&input.camera_logits, prior.is_empty()) {
+            sys.add_camera_prior(&to_vec(z.clone()), z.dims()[1], prior);
+        }
         let mut dmaps = (vec![0f32; n * p], vec![0f32; n * p]);
         let mut dglob = vec![0f32; n * k_total];
         for i in 0..n {
@@ -300,7 +357,7 @@ pub fn refine_scene(
         }
         let cand_input = stepped_input(&input, &g, dmaps, dglob);
         let cand_rgb = decode_detached(decoder, &cand_input)?;
-        let keep = accept(&mut current, &sse(cand_rgb.clone()), &mut mu);
+        let keep = accept(&mut current, &err(cand_rgb.clone(), &cand_input), &mut mu);
         let k1 = Tensor::<1>::from_data(burn::tensor::TensorData::new(keep, [n]), &device);
         let k3 = k1.clone().reshape([n, 1, 1]);
         let k2 = k1.clone().reshape([n, 1]);
@@ -436,10 +493,10 @@ pub fn search_scene(
     target: Tensor<4>,
     mask: Tensor<4>,
     search: Search,
+    prior: &[f64],
 ) -> Result<DecoderInput> {
     let n = target.dims()[0];
     let device = target.device();
-    let sse = |rgb: Tensor<4>| image_sse(rgb, &target, &mask);
     let rows = |v: &[f32]| {
         let width = v.len();
         Tensor::<2>::from_data(
@@ -463,11 +520,11 @@ pub fn search_scene(
         let (got, out) = refine(
             decoder,
             start,
-            target.clone(),
-            mask.clone(),
+            (target.clone(), mask.clone()),
             search.map_steps,
+            Fit::default(),
         )?;
-        errs.push(sse(out.linear_srgb));
+        errs.push(image_error(out.linear_srgb, (&got, &target, &mask), prior));
         cands.push(got);
     }
     // Each image's candidates, best first (non-finite errors last).
@@ -491,6 +548,7 @@ pub fn search_scene(
             target.clone(),
             mask.clone(),
             search.joint_steps,
+            prior,
         )?;
         best = Some(match best {
             None => (fitted, err),

@@ -76,7 +76,7 @@ fn job_source(
                 .as_ref()
                 .ok_or_else(|| Error::invalid("--landmarks", "the photo's landmarks CSV"))?;
             let rounds = job.exposure.unwrap_or(photo::DEFAULT_EXPOSURE_ROUNDS);
-            let (s, start) = photo::from_photo(p, landmarks, c, rounds, backend)?;
+            let (s, start) = photo::from_photo(p, landmarks, c, (rounds, job.photo_fit), backend)?;
             (s, Some(start))
         }
         _ => {

@@ -13,6 +13,7 @@ use crate::photo::regions::{RegionMeans, region_means};
 use crate::photo::unwrap::{UnwrapOptions, Unwrapped};
 use crate::render::pose::Pose;
 use crate::render::sh::Coefficients;
+use crate::video::synthesize::plan::PhotoFit;
 use crate::video::synthesize::sources::Source;
 
 /// Exposure search rounds `synthesize --photo` uses unless told (`decompose --exposure`).
@@ -34,18 +35,22 @@ pub struct PhotoStart {
 }
 
 /// Unwrap `photo` with `landmarks`, decompose it with `run` (`exposure_rounds` of the exposure
-/// search), and return the video's source and what the photo fixes.
+/// search, `fit` as `synthesize --photo-fit` says), and return the video's source and what the
+/// photo fixes.
 pub fn from_photo(
     photo: &Path,
     landmarks: &Path,
     run: &Path,
-    exposure_rounds: usize,
+    (exposure_rounds, fit): (usize, PhotoFit),
     backend: crate::backend::Backend,
 ) -> Result<(Source, PhotoStart)> {
     let options = UnwrapOptions::default();
     let u = crate::photo::unwrap_files(photo, landmarks, &options)?;
     let mut dec = Decomposer::open(run, backend)?;
     dec.exposure_rounds = exposure_rounds;
+    if fit == PhotoFit::Shading {
+        dec.photo_fit();
+    }
     let n = u.size as u32;
     let mut img = image::Rgba32FImage::new(n, n);
     for (k, p) in img.pixels_mut().enumerate() {

@@ -154,6 +154,17 @@ pub enum RenderPath {
 }
 
 /// One video to make.
+/// How `synthesize --photo` decomposes the photo's unwrapped albedo.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PhotoFit {
+    /// Up to a free per-pixel grey shading (`Decomposer::photo_fit`).
+    #[default]
+    Shading,
+    /// The colour as it is (the paper's L2).
+    Colour,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Job {
@@ -177,6 +188,9 @@ pub struct Job {
     /// Exposure search rounds for a photo's decomposition (default 4).
     #[serde(default)]
     pub exposure: Option<usize>,
+    /// How a photo's albedo is decomposed.
+    #[serde(default)]
+    pub photo_fit: PhotoFit,
     #[serde(default)]
     pub scene: Option<PathBuf>,
     #[serde(default)]
