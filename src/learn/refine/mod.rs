@@ -286,6 +286,58 @@ mod tests {
         assert!(b.is_finite() && b < 1e-2 * a, "joint {b} vs maps only {a}");
     }
 
+    /// A camera far from the PCA mean (b ≈ (2.2, −2.2)), fitted from the mean with and
+    /// without the camera prior: with a strong prior the fitted |b| is smaller, and the fit
+    /// (its maps and the logits' normal equations with the prior's terms) stays finite.
+    #[test]
+    fn the_camera_prior_pulls_the_fitted_camera_towards_the_mean() {
+        let d = Device::flex();
+        let dec = Decoder::new(&Scene::default(), &d).unwrap();
+        let maps = |base: f32, step: f32| t3((0..16).map(|k| base + step * k as f32).collect(), &d);
+        let logits = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [1, w]), &d);
+        let mut light = vec![0f32; 15];
+        light[1] = 3.0;
+        let truth = DecoderInput {
+            u_mel: maps(0.2, 0.04),
+            u_blood: maps(0.9, -0.03),
+            light_logits: Some(logits(light.clone(), 15)),
+            camera_logits: Some(logits(vec![2.5, -2.5], 2)),
+            shading: None,
+            specular: None,
+        };
+        let target = dec.forward(truth).unwrap().linear_srgb;
+        let mask = Tensor::<4>::ones([1, 1, 4, 4], &d);
+        let fitted_b = |camera_prior: f64| {
+            let guess = DecoderInput {
+                u_mel: t3(vec![0.5; 16], &d),
+                u_blood: t3(vec![0.5; 16], &d),
+                light_logits: Some(logits(light.clone(), 15)),
+                camera_logits: Some(Tensor::zeros([1, 2], &d)),
+                shading: None,
+                specular: None,
+            };
+            let steps = Steps {
+                scene: 10,
+                maps: 5,
+                fit: Fit {
+                    camera_prior,
+                    ..Fit::default()
+                },
+                ..Steps::default()
+            };
+            let (got, out) = refine_all(&dec, guess, target.clone(), mask.clone(), steps).unwrap();
+            assert!(to_vec(out.linear_srgb).iter().all(|v| v.is_finite()));
+            assert!(to_vec(got.u_blood).iter().all(|v| v.is_finite()));
+            let b = to_vec(out.b.expect("a PCA camera"));
+            (b[0] as f64).hypot(b[1] as f64)
+        };
+        let (free, held) = (fitted_b(0.0), fitted_b(1e3));
+        assert!(
+            held.is_finite() && held < 0.5 * free,
+            "|b| {held} with the prior, {free} without"
+        );
+    }
+
     /// No step is kept that raises a pixel's error, and zero steps change nothing.
     #[test]
     fn refinement_never_raises_a_pixels_error() {
