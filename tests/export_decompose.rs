@@ -265,6 +265,26 @@ fn synthesize_from_the_sample_photo() {
             .unwrap()
             .is_finite()
     );
+    // The photo fit by default (`--photo-fit shading`): the map steps' luminance weight is
+    // recorded, and the reconstruction with the shading that fit allows is at least as close
+    // as the albedo alone (that shading is the least error with a penalty that is 0 at s = 1).
+    let rec = &src["reconstruction"];
+    assert_eq!(
+        rec["luminance_weight"].as_f64(),
+        Some(biofacenet::learn::decompose::PHOTO_LUMINANCE_WEIGHT)
+    );
+    assert_eq!(
+        src["decomposition"]["fit"]["luminance_weight"].as_f64(),
+        Some(biofacenet::learn::decompose::PHOTO_LUMINANCE_WEIGHT)
+    );
+    let (plain, shaded) = (
+        rec["psnr_db_linear"].as_f64().unwrap(),
+        rec["psnr_db_linear_with_shading"].as_f64().unwrap(),
+    );
+    assert!(
+        shaded >= plain - 1e-9,
+        "{shaded} dB with shading, {plain} without"
+    );
     // The render is lit by the photo's SH light at the decoder's scale.
     let (lit, est) = (&meta["scene"]["render"]["sh"], &src["sh_unwrapped"]);
     for j in 0..9 {
