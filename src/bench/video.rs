@@ -223,7 +223,8 @@ fn run_job(
 
 /// Synthesize and recover: one simulated albedo per Fitzpatrick type (128 px, seed 2027), the
 /// two shipped recordings, the `webcam` and `noise` scenes, a negative control (no modulation)
-/// per type, and, with a checkpoint, the round trip through `decompose`.
+/// per type, and, with a checkpoint, the round trip through `decompose` (in the webcam scene and
+/// in `video_phone`, the same effects recorded by a real sensor).
 pub fn pulse_round_trip(
     quick: bool,
     checkpoint: Option<&Path>,
@@ -316,24 +317,28 @@ pub fn pulse_round_trip(
             scenes[0],
             &mut rows,
         )?;
-        if let Some(run) = checkpoint {
+        // Through `decompose`: rendered under the decomposition's own light and camera (the
+        // webcam scene), and under its light with a real sensor (`video_phone`).
+        let decomposed: &[&str] = if checkpoint.is_some() {
+            &[scenes[0], "video_phone"]
+        } else {
+            &[]
+        };
+        for (scene, run) in decomposed
+            .iter()
+            .zip(std::iter::repeat(checkpoint).flatten())
+        {
             let mut j = job(
                 root.0.join("v"),
                 data.join(recordings[0]).display().to_string(),
-                scenes[0],
+                scene,
                 i as u64,
                 depth,
             );
             j.albedo = Some(sim_dir.join("albedo").join(format!("{}.png", t.id)));
             j.checkpoint = Some(run.to_path_buf());
             j.size = Some(size);
-            run_job(
-                &j,
-                "via decompose",
-                (t.skin_type, preset),
-                scenes[0],
-                &mut rows,
-            )?;
+            run_job(&j, "via decompose", (t.skin_type, preset), scene, &mut rows)?;
         }
     }
     Ok(rows)
