@@ -5,7 +5,9 @@
 //! (the one least-squares gain against the true albedo over the kept texels: what `unwrap`
 //! cannot know, and the exposure search's job), and decomposed by a trained run; the same albedo
 //! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
-//! visible pixels (the run's size; a pixel is visible when every texel under it was kept).
+//! visible pixels (the run's size; a pixel is visible when every texel under it was kept). The
+//! last column decomposes the true albedo as an 8-bit camera at the photo's exposure records it,
+//! unlit and not unwrapped: what 8 bits alone keep of the blood.
 //!
 //!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT]
 //!
@@ -24,6 +26,7 @@ use biofacenet::learn::evaluate::Agreement;
 use biofacenet::photo::albedo_png;
 use biofacenet::photo::synthetic::{UvAlbedo, render_photo};
 use biofacenet::photo::unwrap::{UnwrapOptions, Unwrapped, unwrap};
+use biofacenet::physics::image::{linear_to_srgb, srgb_to_linear};
 use biofacenet::render::mesh::Mesh;
 use biofacenet::render::pose::Pose;
 use biofacenet::render::sh::ShSpec;
@@ -92,8 +95,9 @@ fn main() -> Result<()> {
         [Agreement::default(), Agreement::default()],
         [Agreement::default(), Agreement::default()],
     ];
+    let mut quantized = Agreement::default();
     println!(
-        "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) |\n|---|---|---|---|---|---|---|---|"
+        "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) | fblood r, true albedo in 8 bits |\n|---|---|---|---|---|---|---|---|---|"
     );
     for i in 0..6 {
         let truth = sim.sample(2027, i)?;
@@ -134,6 +138,19 @@ fn main() -> Result<()> {
         );
         std::fs::write(&tp, albedo_png(N, &truth.linear_rgb, &truth.mask)?)?;
         std::fs::write(&up, albedo_png(N, &u.albedo, &u.mask)?)?;
+        // The true albedo as an 8-bit camera at the photo's exposure would record it, unlit:
+        // what 8 bits keep of the blood, without the unwrap.
+        let q8: Vec<f64> = truth
+            .linear_rgb
+            .iter()
+            .map(|&v| {
+                let code = (linear_to_srgb((v * exposure).clamp(0.0, 1.0)) * 255.0).round();
+                srgb_to_linear(code / 255.0) / exposure
+            })
+            .collect();
+        let qp = dir.path().join(format!("quantized_{i}.png"));
+        std::fs::write(&qp, albedo_png(N, &q8, &truth.mask)?)?;
+        let dq = dec.image(&qp, None)?;
         let (dt, du) = (dec.image(&tp, None)?, dec.image(&up, None)?);
         let kept: Vec<f32> = (0..N * N)
             .map(|k| (u.mask[k] && truth.mask[k]) as u8 as f32)
@@ -155,21 +172,26 @@ fn main() -> Result<()> {
             within(&mut scores[m][1], pu, t, &inside);
             row.push(format!("{:.3} | {:.3}", a.pearson(), b.pearson()));
         }
+        let mut q = Agreement::default();
+        within(&mut q, &dq.fblood, &fb, &inside);
+        within(&mut quantized, &dq.fblood, &fb, &inside);
         println!(
-            "| {} | ×{exposure:.1} | {} | {} | {} | {:.2} |",
+            "| {} | ×{exposure:.1} | {} | {} | {} | {:.2} | {:.3} |",
             truth.truth.skin_type,
             inside.len(),
             row[0],
             row[1],
-            du.exposure_gain
+            du.exposure_gain,
+            q.pearson()
         );
     }
     println!(
-        "| all (pooled) | | | {:.3} | {:.3} | {:.3} | {:.3} | |",
+        "| all (pooled) | | | {:.3} | {:.3} | {:.3} | {:.3} | | {:.3} |",
         scores[0][0].pearson(),
         scores[0][1].pearson(),
         scores[1][0].pearson(),
-        scores[1][1].pearson()
+        scores[1][1].pearson(),
+        quantized.pearson()
     );
     Ok(())
 }
