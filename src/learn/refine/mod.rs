@@ -175,16 +175,21 @@ mod tests {
         Tensor::from_data(TensorData::new(v, [1, 4, 4]), d)
     }
 
-    /// Maps decoded under a known light and camera, refined from a flat start, come back.
-    #[test]
-    fn refinement_recovers_maps_under_a_known_light_and_camera() {
-        let d = Device::flex();
+    /// A decoder whose light and camera are fixed and known (D65, the Canon 40D).
+    fn known_decoder(d: &Device) -> Decoder {
         let scene = Scene::from_toml(
             "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n",
             Path::new("known.toml"),
         )
         .unwrap();
-        let dec = Decoder::new(&scene, &d).unwrap();
+        Decoder::new(&scene, d).unwrap()
+    }
+
+    /// Maps decoded under a known light and camera, refined from a flat start, come back.
+    #[test]
+    fn refinement_recovers_maps_under_a_known_light_and_camera() {
+        let d = Device::flex();
+        let dec = known_decoder(&d);
         let um: Vec<f32> = (0..16).map(|k| 0.2 + 0.05 * k as f32).collect();
         let ub: Vec<f32> = (0..16).map(|k| 0.9 - 0.04 * k as f32).collect();
         let input = |m: Tensor<3>, b: Tensor<3>| DecoderInput {
@@ -399,12 +404,7 @@ mod tests {
     #[test]
     fn a_free_shading_fit_recovers_maps_under_a_per_pixel_shading() {
         let d = Device::flex();
-        let scene = Scene::from_toml(
-            "[light]\nmode = \"fixed\"\nilluminant = \"d65\"\n[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n",
-            Path::new("known.toml"),
-        )
-        .unwrap();
-        let dec = Decoder::new(&scene, &d).unwrap();
+        let dec = known_decoder(&d);
         let um: Vec<f32> = (0..16).map(|k| 0.2 + 0.04 * k as f32).collect();
         let ub: Vec<f32> = (0..16).map(|k| 0.9 - 0.04 * k as f32).collect();
         let input = |m: Vec<f32>, b: Vec<f32>| DecoderInput {

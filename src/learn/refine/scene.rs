@@ -34,8 +34,14 @@ fn with_globals(input: &DecoderInput, g: &[Tensor<2>]) -> DecoderInput {
     }
 }
 
-/// Each image's camera prior, `prior[i]` · ‖b‖² (b = 6·sigmoid(z) − 3 from the camera logits
-/// z); None without one or where the scene fixes the camera.
+/// A camera weight from its logit, b = 6·sigmoid(z) − 3 (as the decoder maps it), and db/dz.
+fn camera_weight(z: f32) -> (f64, f64) {
+    let s = 1.0 / (1.0 + (-(z as f64)).exp());
+    (6.0 * s - 3.0, 6.0 * s * (1.0 - s))
+}
+
+/// Each image's camera prior, `prior[i]` · ‖b‖² (b from the camera logits, `camera_weight`);
+/// None without one or where the scene fixes the camera.
 fn camera_penalty(input: &DecoderInput, prior: &[f64]) -> Option<Vec<f32>> {
     if prior.iter().all(|&w| w <= 0.0) {
         return None;
@@ -50,10 +56,7 @@ fn camera_penalty(input: &DecoderInput, prior: &[f64]) -> Option<Vec<f32>> {
             .map(|(i, &w)| {
                 let norm2: f64 = z[i * width..(i + 1) * width]
                     .iter()
-                    .map(|&zi| {
-                        let b = 6.0 / (1.0 + (-(zi as f64)).exp()) - 3.0;
-                        b * b
-                    })
+                    .map(|&zi| camera_weight(zi).0.powi(2))
                     .sum();
                 (w * norm2) as f32
             })
@@ -175,8 +178,7 @@ impl JointSystem {
         let k_total = self.k;
         for (i, &w) in prior.iter().enumerate() {
             for j in 0..width {
-                let s = 1.0 / (1.0 + (-(z[i * width + j] as f64)).exp());
-                let (b, db) = (6.0 * s - 3.0, 6.0 * s * (1.0 - s));
+                let (b, db) = camera_weight(z[i * width + j]);
                 let k = k_total - width + j;
                 self.c[(i * k_total + k) * k_total + k] += (w * db * db) as f32;
                 self.gg[i * k_total + k] += (w * db * b) as f32;
@@ -304,8 +306,8 @@ fn accept(current: &mut [f32], cand: &[f32], mu: &mut [f64]) -> Vec<f32> {
 
 /// Joint Levenberg–Marquardt steps on every pixel's maps *and* each image's light and camera
 /// logits (the scene's predicted ones), against the colour L2 plus each image's camera prior
-/// `prior[i]` · ‖b‖² (empty: the colour alone, the logits bounded by their sigmoids). The per-pixel blocks are eliminated (Schur
-/// complement), leaving a 17 × 17 system per image; one damping per image, a step kept only
+/// `prior[i]` · ‖b‖² (empty: the colour alone, the logits bounded by their sigmoids). The
+/// per-pixel blocks are eliminated (Schur complement), leaving a 17 × 17 system per image; one damping per image, a step kept only
 /// where it lowers that image's error. Each step costs 3 + (number of logits) decodes.
 /// Returns the refined input and each image's masked squared colour error there.
 pub fn refine_scene(
