@@ -1,5 +1,5 @@
 //! Does the decomposition survive `unwrap`? One simulated mesh-layout albedo per Fitzpatrick
-//! type (256², seed 2027) rendered as a 512 px 8-bit photo (`photo::synthetic`, `side` light,
+//! type (256², seed 2027 or SEED) rendered as a 512 px 8-bit photo (`photo::synthetic`, `side` light,
 //! yaw ±10°, pitch −5°, roll 3°), exposed as a camera would (the light scaled so the albedo's
 //! mean linear luminance is 0.18 before shading), unwrapped, brought back to the albedo's scale
 //! (the one least-squares gain against the true albedo over the kept texels: what `unwrap`
@@ -7,15 +7,16 @@
 //! decomposed directly. Within-image Pearson r of fmel and fblood against the true maps over the
 //! visible pixels (the run's size; a pixel is visible when every texel under it was kept). The
 //! last column decomposes the true albedo as an 8-bit camera at the photo's exposure records it,
-//! unlit and not unwrapped: what 8 bits alone keep of the blood.
+//! unlit and not unwrapped: what 8 bits alone keep of the blood; the one after it, the true albedo
+//! on the unwrap's kept texels only: what the smaller mask alone costs.
 //!
-//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT]
+//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT] [SEED]
 //!
 //! SH_PRESET (default `side`): the photo's light, e.g. `ambient` for shading that is the same
 //! everywhere (what is lost to the lighting estimate, against what is lost to the unwrap itself).
 //! FIT (default `colour`): `shading` decomposes both albedos as `synthesize --photo` does
 //! (`Decomposer::photo_fit`); `WEIGHT[,PRIOR]` sets `Fit::luminance_weight` (and
-//! `Fit::camera_prior`).
+//! `Fit::camera_prior`). SEED (default 2027): the albedos' simulation seed.
 
 use std::path::Path;
 
@@ -66,7 +67,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.is_empty() {
         bail!(
-            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|shading|WEIGHT[,PRIOR]]"
+            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|shading|WEIGHT[,PRIOR]] [SEED]"
         );
     }
     let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
@@ -85,6 +86,7 @@ fn main() -> Result<()> {
             }
         }
     }
+    let seed: u64 = args.get(4).map(|v| v.parse()).transpose()?.unwrap_or(2027);
     let s = dec.cfg.data.size;
     let sim = Simulator::new(N, &Scene::default())?.with_layout(Layout::Mesh)?;
     let mesh = Mesh::canonical()?;
@@ -96,11 +98,12 @@ fn main() -> Result<()> {
         [Agreement::default(), Agreement::default()],
     ];
     let mut quantized = Agreement::default();
+    let mut masked = Agreement::default();
     println!(
-        "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) | fblood r, true albedo in 8 bits |\n|---|---|---|---|---|---|---|---|---|"
+        "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) | fblood r, true albedo in 8 bits | fblood r, true albedo on the kept texels |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     for i in 0..6 {
-        let truth = sim.sample(2027, i)?;
+        let truth = sim.sample(seed, i)?;
         let pose = Pose {
             yaw_deg: if i % 2 == 0 { 10.0 } else { -10.0 },
             pitch_deg: -5.0,
@@ -151,6 +154,11 @@ fn main() -> Result<()> {
         let qp = dir.path().join(format!("quantized_{i}.png"));
         std::fs::write(&qp, albedo_png(N, &q8, &truth.mask)?)?;
         let dq = dec.image(&qp, None)?;
+        // The true albedo on the unwrap's kept texels only: what the smaller mask alone costs.
+        let km: Vec<bool> = (0..N * N).map(|k| u.mask[k] && truth.mask[k]).collect();
+        let mp = dir.path().join(format!("masked_{i}.png"));
+        std::fs::write(&mp, albedo_png(N, &truth.linear_rgb, &km)?)?;
+        let dm = dec.image(&mp, None)?;
         let (dt, du) = (dec.image(&tp, None)?, dec.image(&up, None)?);
         let kept: Vec<f32> = (0..N * N)
             .map(|k| (u.mask[k] && truth.mask[k]) as u8 as f32)
@@ -174,24 +182,29 @@ fn main() -> Result<()> {
         }
         let mut q = Agreement::default();
         within(&mut q, &dq.fblood, &fb, &inside);
+        let mut mk = Agreement::default();
+        within(&mut mk, &dm.fblood, &fb, &inside);
+        within(&mut masked, &dm.fblood, &fb, &inside);
         within(&mut quantized, &dq.fblood, &fb, &inside);
         println!(
-            "| {} | ×{exposure:.1} | {} | {} | {} | {:.2} | {:.3} |",
+            "| {} | ×{exposure:.1} | {} | {} | {} | {:.2} | {:.3} | {:.3} |",
             truth.truth.skin_type,
             inside.len(),
             row[0],
             row[1],
             du.exposure_gain,
-            q.pearson()
+            q.pearson(),
+            mk.pearson()
         );
     }
     println!(
-        "| all (pooled) | | | {:.3} | {:.3} | {:.3} | {:.3} | | {:.3} |",
+        "| all (pooled) | | | {:.3} | {:.3} | {:.3} | {:.3} | | {:.3} | {:.3} |",
         scores[0][0].pearson(),
         scores[0][1].pearson(),
         scores[1][0].pearson(),
         scores[1][1].pearson(),
-        quantized.pearson()
+        quantized.pearson(),
+        masked.pearson()
     );
     Ok(())
 }

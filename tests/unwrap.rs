@@ -31,9 +31,9 @@ fn lights() -> Vec<(&'static str, Coefficients, f64)> {
 #[test]
 fn unwrap_recovers_albedo_shading_and_pose() {
     for (name, sh, max_shading_err) in lights() {
-        let pigment = round_trip(name, &sh, LightFit::Pigment, max_shading_err);
+        let pigment = round_trip(name, &sh, LightFit::Pigment, max_shading_err, LIGHT_SKIN);
         // The light fitted to red (the skin's structure leaks into it) does worse.
-        let red = round_trip(name, &sh, LightFit::Red, 0.10);
+        let red = round_trip(name, &sh, LightFit::Red, 0.10, LIGHT_SKIN);
         assert!(
             pigment < red,
             "{name}: pigment fit {pigment:.4}, red {red:.4}"
@@ -41,14 +41,51 @@ fn unwrap_recovers_albedo_shading_and_pose() {
     }
 }
 
-/// Unwrap the rendered photo; the shading's relative RMS error.
-fn round_trip(name: &str, sh: &Coefficients, fit: LightFit, max_shading_err: f64) -> f64 {
+/// The simulated albedos (seed, sample): a light face, and a type VI one.
+const LIGHT_SKIN: (u64, usize) = (11, 2);
+const DARK_SKIN: (u64, usize) = (2027, 5);
+
+/// On dark skin the skin model's directions (taken under D65 and the mean camera, at the median
+/// colour) miss the melanin variation of a face under another light and camera; the weights
+/// from the face's own colour variation do not.
+#[test]
+fn on_dark_skin_the_face_s_own_variation_beats_the_model_s_directions() {
+    let (name, sh, bar) = lights().remove(0);
+    let own = round_trip(name, &sh, LightFit::Pigment, bar, DARK_SKIN);
+    let model = round_trip(name, &sh, LightFit::Model, 0.10, DARK_SKIN);
+    assert!(own < 0.7 * model, "own {own:.4}, model {model:.4}");
+}
+
+/// Unwrap the photo of simulated albedo `sample` rendered under `sh`; the shading's relative
+/// RMS error.
+fn round_trip(
+    name: &str,
+    sh: &Coefficients,
+    fit: LightFit,
+    max_shading_err: f64,
+    sample: (u64, usize),
+) -> f64 {
     let n = 256;
     let sim = Simulator::new(n, &Scene::default())
         .unwrap()
         .with_layout(Layout::Mesh)
         .unwrap();
-    let truth = sim.sample(11, 2).unwrap();
+    let truth = sim.sample(sample.0, sample.1).unwrap();
+    // The dark face exposed as a camera would (mean linear luminance 0.18 before shading):
+    // unexposed, its green is a few 8-bit codes.
+    let lit: Coefficients = if sample == DARK_SKIN {
+        assert_eq!(truth.truth.skin_type, 6);
+        let lum = |k: usize| {
+            let c = &truth.linear_rgb[k * 3..k * 3 + 3];
+            0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+        };
+        let skin: Vec<usize> = (0..n * n).filter(|&k| truth.mask[k]).collect();
+        let mean = skin.iter().map(|&k| lum(k)).sum::<f64>() / skin.len() as f64;
+        sh.map(|c| c.map(|v| v * 0.18 / mean))
+    } else {
+        *sh
+    };
+    let sh = &lit;
     let mesh = Mesh::canonical().unwrap();
     let pose = Pose {
         yaw_deg: 12.0,
@@ -115,7 +152,8 @@ fn round_trip(name: &str, sh: &Coefficients, fit: LightFit, max_shading_err: f64
         / mean;
     let f = &u.fit;
     println!(
-        "{name}, {fit:?} fit: kept {} texels, albedo PSNR {psnr:.2} dB (gain {g:.4}), shading relative RMS {rel:.4}, yaw {:.3} pitch {:.3} roll {:.3}, scale {:.4} px/cm",
+        "{name}, {fit:?} fit, type {}: kept {} texels, albedo PSNR {psnr:.2} dB (gain {g:.4}), shading relative RMS {rel:.4}, yaw {:.3} pitch {:.3} roll {:.3}, scale {:.4} px/cm",
+        truth.truth.skin_type,
         kept.len(),
         f.pose.yaw_deg,
         f.pose.pitch_deg,

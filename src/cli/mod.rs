@@ -78,7 +78,8 @@ pub struct UnwrapArgs {
     /// Keep texels whose posed normal points at least this much toward the camera (z).
     #[arg(long, default_value_t = 0.3)]
     pub min_facing: f64,
-    /// What the SH light is fitted to: `pigment` (log RGB blind to melanin and blood) or `red`.
+    /// What the SH light is fitted to: `pigment` (the log RGB this face's own colour variation
+    /// moves least), `model` (the log RGB the skin model's melanin and blood do not move) or `red`.
     #[arg(long, value_enum, default_value_t = crate::photo::unwrap::LightFit::Pigment)]
     pub light_fit: crate::photo::unwrap::LightFit,
     /// Whose normals shade the texels: `canonical` (the mesh's, posed) or `landmarks` (the face's own shape).

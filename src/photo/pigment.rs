@@ -74,6 +74,12 @@ const PIGMENT_SPREAD: f64 = 0.25;
 /// the constraint; a channel the photo has clipped to black gets no weight. None where no
 /// usable w exists (then red is used).
 pub fn shading_weights(median: [f64; 3]) -> Result<Option<[f64; 3]>> {
+    Ok(constrained_minimum(&pigment_matrix(median)?))
+}
+
+/// The model's leakage-plus-noise matrix m mᵀ + h hᵀ + Σ at the face's median colour
+/// (`shading_weights`).
+pub fn pigment_matrix(median: [f64; 3]) -> Result<nalgebra::Matrix3<f64>> {
     let model = SkinColour::new()?;
     let target = median.map(|v| v.max(1e-6).ln());
     let noise = median.map(log_noise);
@@ -108,18 +114,19 @@ pub fn shading_weights(median: [f64; 3]) -> Result<Option<[f64; 3]>> {
         model.log_rgb(fm, fb * (1.0 + e)),
         model.log_rgb(fm, fb * (1.0 - e)),
     );
-    let a = nalgebra::Matrix3::from_fn(|r, c| {
+    Ok(nalgebra::Matrix3::from_fn(|r, c| {
         m[r] * m[c] + h[r] * h[c] + if r == c { noise[r].powi(2) } else { 0.0 }
-    });
-    let Some(inv) = a.try_inverse() else {
-        return Ok(None);
-    };
-    let x = inv * nalgebra::Vector3::new(1.0, 1.0, 1.0);
+    }))
+}
+
+/// argmin wᵀ A w subject to w · (1, 1, 1) = 1: A⁻¹1 / (1ᵀA⁻¹1); None if A is singular.
+pub fn constrained_minimum(a: &nalgebra::Matrix3<f64>) -> Option<[f64; 3]> {
+    let x = a.try_inverse()? * nalgebra::Vector3::new(1.0, 1.0, 1.0);
     let sum = x.sum();
     if !(sum.is_finite() && sum.abs() > 1e-12) {
-        return Ok(None);
+        return None;
     }
-    Ok(Some([x[0] / sum, x[1] / sum, x[2] / sum]))
+    Some([x[0] / sum, x[1] / sum, x[2] / sum])
 }
 
 /// The fitted brightness of linear RGB `c` under weights `w`: exp(w · log c).

@@ -6,10 +6,11 @@
 //! canonical mesh's eyes and mouth opening excluded). Its colour is the photo's, bilinear, in
 //! linear RGB.
 //!
-//! The lighting: 9 SH coefficients fitted by least squares to the kept texels' red channel (the
-//! one melanin and blood change least) against their normals' SH basis (DECA's photometric
-//! term, `render::sh`'s constants), band 2 damped by a ridge, with Huber weights so that moles,
-//! lips and brows weigh less; the shading is divided out. Light
+//! The lighting: 9 SH coefficients fitted by least squares against the normals' SH basis
+//! (DECA's photometric term, `render::sh`'s constants), with Huber weights so that moles, lips
+//! and brows weigh less, to a brightness the skin's own structure moves least (`LightFit`: by
+//! default the log-RGB combination this face's colour variation moves least), on the texels
+//! averaged to 64²; the shading is divided out per texel. Light
 //! colour and mean skin colour cannot be told apart without an albedo prior, so the light is
 //! taken as white (one SH for all three channels, as every preset here is), and its scale is set
 //! so that the mean shading over the kept texels is 1: the albedo keeps the photo's brightness,
@@ -21,6 +22,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::photo::fit::{Fit, fit};
 use crate::photo::landmarks::Landmarks;
+use crate::photo::pigment::{brightness, constrained_minimum, pigment_matrix};
 use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
 use crate::render::pose::{Mat3, rotate};
 use crate::render::raster::{Fragments, NONE, Projected, rasterize, rasterize_uv};
@@ -111,8 +113,16 @@ pub enum Normals {
 pub enum LightFit {
     /// The red channel (melanin and blood change it least of the three).
     Red,
-    /// The log-RGB combination blind to small melanin and blood changes (`photo::pigment`).
+    /// The log-RGB combination this face's own colour variation moves least: w · (1, 1, 1) = 1
+    /// minimising wᵀ R w, with R the covariance of the texels' log RGB left over by each
+    /// channel's SH fit (its moles, freckles, lips and cheeks, and its noise, as this photo's
+    /// camera and light show them). A grey shading the fit misses adds to R only along
+    /// (1, 1, 1), which the constraint makes no difference to.
     Pigment,
+    /// The combination the skin model's melanin and blood directions (at the face's median
+    /// colour, under D65 and the mean camera) do not move, with 8-bit noise weighed in
+    /// (`photo::pigment`; the default before `pigment`).
+    Model,
 }
 
 impl Default for UnwrapOptions {
@@ -177,6 +187,11 @@ fn drop_dark(albedo: &[f64], mask: &mut [bool], share: f64) -> usize {
     dropped
 }
 
+/// The skin model's weights at the texels' median colour (`LightFit::Model`).
+fn model_weights(texels: &[Texel]) -> Result<Option<[f64; 3]>> {
+    Ok(constrained_minimum(&pigment_matrix(median_rgb(texels))?))
+}
+
 /// The kept texels' per-channel median linear RGB.
 fn median_rgb(texels: &[Texel]) -> [f64; 3] {
     std::array::from_fn(|c| {
@@ -218,17 +233,22 @@ pub fn unwrap(
             ),
         ));
     }
+    // The light is fitted to the face as a run sees it (64², each pixel the mean of its
+    // texels): their photo noise averages out before the log, as it will in the decomposition.
+    let blocks = block_texels(&texels, opts.size, (opts.size / FIT_SIDE).max(1));
     let weights = match opts.fit {
         LightFit::Red => None,
-        LightFit::Pigment => crate::photo::pigment::shading_weights(median_rgb(&texels))?,
+        LightFit::Model => model_weights(&blocks)?,
+        LightFit::Pigment => {
+            match residual_log_covariance(&blocks).and_then(|r| constrained_minimum(&r)) {
+                Some(w) => Some(w),
+                None => model_weights(&blocks)?,
+            }
+        }
     };
     let (sh_grey, rel_rms) = match &weights {
-        Some(w) => fit_white_sh(
-            &texels,
-            &|c| crate::photo::pigment::brightness(c, w),
-            PIGMENT_BAND2_RIDGE,
-        ),
-        None => fit_white_sh(&texels, &|c| c[0], RED_BAND2_RIDGE),
+        Some(w) => fit_white_sh(&blocks, &|c| brightness(c, w), PIGMENT_BAND2_RIDGE),
+        None => fit_white_sh(&blocks, &|c| c[0], RED_BAND2_RIDGE),
     };
     let k9 = deca_constants();
     let n = opts.size;
@@ -270,6 +290,70 @@ pub fn unwrap(
             dark_texels: dark,
         },
     })
+}
+
+/// The side of the grid the light is fitted on (`block_texels`).
+const FIT_SIDE: usize = 64;
+
+/// Texels averaged over `b`×`b` blocks of the `n`² UV grid (colour, and normal renormalised),
+/// for the blocks at least half kept.
+fn block_texels(texels: &[Texel], n: usize, b: usize) -> Vec<Texel> {
+    let nb = n.div_ceil(b);
+    let mut acc = vec![([0.0; 3], [0.0; 3], 0usize); nb * nb];
+    for t in texels {
+        let q = (t.k / n / b) * nb + (t.k % n) / b;
+        for c in 0..3 {
+            acc[q].0[c] += t.rgb[c];
+            acc[q].1[c] += t.normal[c];
+        }
+        acc[q].2 += 1;
+    }
+    acc.into_iter()
+        .enumerate()
+        .filter(|(_, a)| a.2 * 2 >= b * b)
+        .map(|(q, (rgb, nrm, cnt))| Texel {
+            k: q,
+            rgb: rgb.map(|v| v / cnt as f64),
+            normal: normalize(nrm),
+        })
+        .collect()
+}
+
+/// The covariance of the texels' log RGB that each channel's least-squares fit by the SH
+/// basis on their normals leaves (`LightFit::Pigment`); None where the normals do not
+/// determine the fit.
+fn residual_log_covariance(texels: &[Texel]) -> Option<nalgebra::Matrix3<f64>> {
+    let k9 = deca_constants();
+    let rows: Vec<SVector<f64, 9>> = texels
+        .iter()
+        .map(|t| SVector::<f64, 9>::from_column_slice(&basis(t.normal, &k9)))
+        .collect();
+    let logs: Vec<[f64; 3]> = texels
+        .iter()
+        .map(|t| t.rgb.map(|v| v.max(1e-4).ln()))
+        .collect();
+    let mut ata = SMatrix::<f64, 9, 9>::identity() * 1e-9;
+    let mut aty = SMatrix::<f64, 9, 3>::zeros();
+    for (b, l) in rows.iter().zip(&logs) {
+        ata += b * b.transpose();
+        for (c, v) in l.iter().enumerate() {
+            aty.column_mut(c).axpy(*v, b, 1.0);
+        }
+    }
+    let coef = ata.cholesky()?.solve(&aty);
+    let es: Vec<nalgebra::Vector3<f64>> = rows
+        .iter()
+        .zip(&logs)
+        .map(|(b, l)| {
+            let fit = coef.transpose() * b;
+            nalgebra::Vector3::new(l[0] - fit[0], l[1] - fit[1], l[2] - fit[2])
+        })
+        .collect();
+    let mut r = nalgebra::Matrix3::<f64>::zeros();
+    for e in &es {
+        r += e * e.transpose();
+    }
+    Some(r / es.len() as f64)
 }
 
 /// The texels the mesh covers (count) and those that are visible skin.
