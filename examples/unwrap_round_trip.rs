@@ -14,7 +14,8 @@
 //!
 //! SH_PRESET (default `side`): the photo's light, e.g. `ambient` for shading that is the same
 //! everywhere (what is lost to the lighting estimate, against what is lost to the unwrap itself).
-//! FIT (default `colour`): `shading` decomposes both albedos as `synthesize --photo` does
+//! FIT (default `colour`): `paper` decomposes both albedos as `synthesize --photo` does by
+//! default (`Decomposer::paper_photo_fit`), `shading` as its `--photo-fit shading` does
 //! (`Decomposer::photo_fit`); `WEIGHT[,PRIOR]` sets `Fit::luminance_weight` (and
 //! `Fit::camera_prior`). SEED (default 2027): the albedos' simulation seed.
 
@@ -67,7 +68,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.is_empty() {
         bail!(
-            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|shading|WEIGHT[,PRIOR]] [SEED]"
+            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|paper|shading|WEIGHT[,PRIOR]] [SEED]"
         );
     }
     let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
@@ -75,6 +76,7 @@ fn main() -> Result<()> {
     match args.get(3).map(String::as_str) {
         None | Some("colour") => {}
         Some("shading") => dec.photo_fit(),
+        Some("paper") => dec.paper_photo_fit(),
         Some(other) => {
             let (a, p) = other.split_once(',').unwrap_or((other, "0"));
             match (a.parse::<f64>(), p.parse::<f64>()) {
@@ -82,7 +84,9 @@ fn main() -> Result<()> {
                     dec.refine.fit.luminance_weight = a;
                     dec.refine.fit.camera_prior = p;
                 }
-                _ => bail!("FIT: `colour`, `shading`, WEIGHT or WEIGHT,PRIOR, got `{other}`"),
+                _ => bail!(
+                    "FIT: `colour`, `paper`, `shading`, WEIGHT or WEIGHT,PRIOR, got `{other}`"
+                ),
             }
         }
     }

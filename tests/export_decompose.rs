@@ -216,7 +216,7 @@ fn sample(name: &str) -> String {
 fn synthesize_from_the_sample_photo() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tiny_run(tmp.path());
-    let synth = |landmarks: &str, out: &Path| {
+    let synth = |landmarks: &str, out: &Path, extra: &[&str]| {
         bin()
             .args([
                 "synthesize",
@@ -237,11 +237,12 @@ fn synthesize_from_the_sample_photo() {
                 "--out",
             ])
             .arg(out)
+            .args(extra)
             .output()
             .unwrap()
     };
     let out = tmp.path().join("video");
-    let r = synth(&sample("astronaut_landmarks.csv"), &out);
+    let r = synth(&sample("astronaut_landmarks.csv"), &out, &[]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let frames = std::fs::read_dir(out.join("frames")).unwrap().count();
     assert_eq!(frames, 10);
@@ -265,16 +266,30 @@ fn synthesize_from_the_sample_photo() {
             .unwrap()
             .is_finite()
     );
-    // The photo fit by default (`--photo-fit shading`): the map steps' luminance weight is
-    // recorded, and the reconstruction with the shading that fit allows is at least as close
-    // as the albedo alone (that shading is the least error with a penalty that is 0 at s = 1).
-    let rec = &src["reconstruction"];
+    // The paper's fit by default (`--photo-fit paper`): the camera prior is recorded and the
+    // map steps compare colours as they are.
+    let fit = &src["decomposition"]["fit"];
+    assert_eq!(
+        fit["camera_prior"].as_f64(),
+        Some(biofacenet::learn::decompose::PHOTO_CAMERA_PRIOR)
+    );
+    assert_eq!(fit["luminance_weight"].as_f64(), Some(1.0));
+    // `--photo-fit shading`: the map steps' luminance weight is recorded, and the
+    // reconstruction with the shading that fit allows is at least as close as the albedo alone
+    // (that shading is the least error with a penalty that is 0 at s = 1).
+    let shaded_out = tmp.path().join("video_shading");
+    let r = synth(
+        &sample("astronaut_landmarks.csv"),
+        &shaded_out,
+        &["--photo-fit", "shading", "--exposure", "0"],
+    );
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let meta_s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shaded_out.join("meta.json")).unwrap())
+            .unwrap();
+    let rec = &meta_s["source"]["reconstruction"];
     assert_eq!(
         rec["luminance_weight"].as_f64(),
-        Some(biofacenet::learn::decompose::PHOTO_LUMINANCE_WEIGHT)
-    );
-    assert_eq!(
-        src["decomposition"]["fit"]["luminance_weight"].as_f64(),
         Some(biofacenet::learn::decompose::PHOTO_LUMINANCE_WEIGHT)
     );
     let (plain, shaded) = (
@@ -318,7 +333,7 @@ fn synthesize_from_the_sample_photo() {
     let bad = tmp.path().join("bad.csv");
     std::fs::write(&bad, lines.join("\n")).unwrap();
     let out2 = tmp.path().join("video2");
-    let r = synth(bad.to_str().unwrap(), &out2);
+    let r = synth(bad.to_str().unwrap(), &out2, &[]);
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(err.contains("line 10"), "{err}");

@@ -242,10 +242,11 @@ pub struct SynthesizeArgs {
     /// Exposure search rounds for the photo's decomposition (see `decompose --exposure`).
     #[arg(long, requires = "photo", default_value_t = crate::video::synthesize::photo::DEFAULT_EXPOSURE_ROUNDS)]
     pub exposure: usize,
-    /// How the photo's albedo is decomposed: `shading` (default) fits the maps up to a free
-    /// per-pixel grey shading (`decompose --luminance-weight 0`); `colour` fits the colour as
-    /// it is (the paper's L2).
-    #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Shading)]
+    /// How the photo's albedo is decomposed: `paper` (default) fits the colour as it is with
+    /// the paper's camera prior (`decompose --camera-prior 0.01`); `shading` fits the maps up
+    /// to a per-pixel grey shading (`decompose --luminance-weight 0.01`); `colour` fits the
+    /// colour as it is (the paper's L2 alone).
+    #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Paper)]
     pub photo_fit: crate::video::synthesize::plan::PhotoFit,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,

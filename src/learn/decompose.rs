@@ -111,6 +111,13 @@ impl Decomposer {
         self.refine.fit.luminance_weight = PHOTO_LUMINANCE_WEIGHT;
     }
 
+    /// The fit `synthesize --photo` uses by default: the paper's L2 with its camera prior
+    /// (`PHOTO_CAMERA_PRIOR`): a real photo's processed colour is taken as near the camera
+    /// PCA's mean, as the paper's training loss takes it (README: the sample photo).
+    pub fn paper_photo_fit(&mut self) {
+        self.refine.fit.camera_prior = PHOTO_CAMERA_PRIOR;
+    }
+
     /// Decode under `scene` instead of the run's (same kind): what it fixes replaces the
     /// encoder's predictions.
     pub fn use_scene(&mut self, scene: crate::scene::Scene) -> Result<()> {
@@ -346,6 +353,9 @@ fn reconstruction(x: &[f32], r: &[f64], mask: &[f32], alpha: f64) -> serde_json:
 
 /// `Fit::luminance_weight` of a photo's decomposition (`Decomposer::photo_fit`).
 pub const PHOTO_LUMINANCE_WEIGHT: f64 = 0.01;
+
+/// `Fit::camera_prior` of a photo's decomposition (`Decomposer::paper_photo_fit`).
+pub const PHOTO_CAMERA_PRIOR: f64 = 0.01;
 
 /// Relative errors this close to the least count as equal in the exposure search (5 %).
 pub const EXPOSURE_TIE: f64 = 0.05;

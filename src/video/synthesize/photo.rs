@@ -48,8 +48,10 @@ pub fn from_photo(
     let u = crate::photo::unwrap_files(photo, landmarks, &options)?;
     let mut dec = Decomposer::open(run, backend)?;
     dec.exposure_rounds = exposure_rounds;
-    if fit == PhotoFit::Shading {
-        dec.photo_fit();
+    match fit {
+        PhotoFit::Paper => dec.paper_photo_fit(),
+        PhotoFit::Shading => dec.photo_fit(),
+        PhotoFit::Colour => {}
     }
     let n = u.size as u32;
     let mut img = image::Rgba32FImage::new(n, n);

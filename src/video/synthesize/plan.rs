@@ -158,10 +158,13 @@ pub enum RenderPath {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum PhotoFit {
-    /// Up to a free per-pixel grey shading (`Decomposer::photo_fit`).
+    /// The paper's objective: the colour as it is (L2) plus its camera prior ‖b‖² on the light
+    /// and camera fit (`Decomposer::paper_photo_fit`).
     #[default]
+    Paper,
+    /// Up to a free per-pixel grey shading (`Decomposer::photo_fit`).
     Shading,
-    /// The colour as it is (the paper's L2).
+    /// The colour as it is (the paper's L2), no camera prior.
     Colour,
 }
 
