@@ -350,6 +350,8 @@ fn blind_start(
             keep: 4,
             joint_steps: 8,
             stride: 1,
+            tie: 0.0,
+            ..Default::default()
         },
         &[],
     )?;

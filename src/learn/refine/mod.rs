@@ -514,6 +514,7 @@ mod tests {
                 keep: 2,
                 joint_steps: 4,
                 stride: 2,
+                ..Search::default()
             },
             fit: Fit::default(),
         };

@@ -7,7 +7,7 @@ use burn::tensor::Tensor;
 use crate::decoder::{Decoder, DecoderInput, to_vec};
 use crate::error::Result;
 use crate::learn::refine::maps::{Fit, map_jacobian, refine, with_maps};
-use crate::physics::skin::U_MIN;
+use crate::physics::skin::{U_MIN, fblood_from_u};
 
 /// One image's light and camera logits as one vector: light (15) then camera (2), as the
 /// scene predicts them.
@@ -380,9 +380,9 @@ pub fn refine_scene(
 
 /// The coarse light and camera search of `search_scene` (`[model.search]`): from the encoder's
 /// prediction and from each start of `scene::scene_candidates`, the maps get `map_steps`
-/// maps-only steps; each image's `keep` best starts then get `joint_steps` joint steps. The
-/// README measures error and time per setting.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// maps-only steps; each image's `keep` best starts then get `joint_steps` joint steps, and
+/// `tie` picks among them. The README measures error and time per setting.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Search {
     pub map_steps: usize,
@@ -392,6 +392,14 @@ pub struct Search {
     /// `stride`-th pixel in each direction (at least 16 pixels a side are kept); the maps are
     /// then fitted at full resolution under what was found. 1: every pixel.
     pub stride: usize,
+    /// Of the kept starts' fits whose squared error is within this share of the least, each
+    /// image keeps the one whose blood level (its masked mean log fblood) is nearest
+    /// `blood_level`: where the colour does not single out the light and camera (dark skin
+    /// fits every start alike), a prior on the level decides. 0: the least error alone.
+    pub tie: f64,
+    /// The prior's blood level (fraction): by default the geometric mean of `simulate`'s base
+    /// range, √(0.01 · 0.03).
+    pub blood_level: f64,
 }
 
 impl Default for Search {
@@ -401,6 +409,8 @@ impl Default for Search {
             keep: 4,
             joint_steps: 8,
             stride: 4,
+            tie: 0.2,
+            blood_level: 0.0173,
         }
     }
 }
@@ -541,29 +551,68 @@ pub fn search_scene(
             idx
         })
         .collect();
-    let mut best: Option<(DecoderInput, Vec<f32>)> = None;
+    let mut fits: Vec<(DecoderInput, Vec<f32>)> = Vec::new();
     for rank in 0..search.keep.clamp(1, cands.len()) {
         let pick: Vec<usize> = ranked.iter().map(|r| r[rank]).collect();
-        let (fitted, err) = refine_scene(
+        fits.push(refine_scene(
             decoder,
             gather(&cands, &pick),
             target.clone(),
             mask.clone(),
             search.joint_steps,
             prior,
-        )?;
-        best = Some(match best {
-            None => (fitted, err),
-            Some((old, old_err)) => {
-                let better: Vec<usize> = (0..n)
-                    .map(|i| usize::from(err[i].is_finite() && err[i] < old_err[i]))
-                    .collect();
-                let merged_err = (0..n)
-                    .map(|i| if better[i] == 1 { err[i] } else { old_err[i] })
-                    .collect();
-                (gather(&[old, fitted], &better), merged_err)
-            }
-        });
+        )?);
     }
-    Ok(best.map(|b| b.0).unwrap_or(input))
+    if fits.is_empty() {
+        return Ok(input);
+    }
+    let (tie, level) = (search.tie, search.blood_level.max(1e-6));
+    let m = to_vec(mask.clone());
+    let pm = m.len() / n;
+    // Each fit's masked mean log blood fraction per image.
+    let log_level: Vec<Vec<f64>> = fits
+        .iter()
+        .map(|f| {
+            let u = to_vec(f.0.u_blood.clone());
+            let pu = u.len() / n;
+            (0..n)
+                .map(|i| {
+                    let (mut s, mut w) = (0.0, 0.0);
+                    for q in 0..pu {
+                        let wq = m[i * pm + q] as f64;
+                        s += wq * fblood_from_u(u[i * pu + q] as f64).max(1e-6).ln();
+                        w += wq;
+                    }
+                    if w > 0.0 { s / w } else { 0.0 }
+                })
+                .collect()
+        })
+        .collect();
+    // Each image's fit: the least error; of those within `tie` of it, the blood level nearest
+    // the prior's.
+    let choice: Vec<usize> = (0..n)
+        .map(|i| {
+            let e = |c: usize| {
+                let v = fits[c].1[i];
+                if v.is_finite() {
+                    v as f64
+                } else {
+                    f64::INFINITY
+                }
+            };
+            let least = (0..fits.len()).map(e).fold(f64::INFINITY, f64::min);
+            let mut best = (0..fits.len()).find(|&c| e(c) == least).unwrap_or(0);
+            if tie > 0.0 && least.is_finite() {
+                let d = |c: usize| (log_level[c][i] - level.ln()).abs();
+                for c in 0..fits.len() {
+                    if e(c) <= least * (1.0 + tie) && d(c) < d(best) {
+                        best = c;
+                    }
+                }
+            }
+            best
+        })
+        .collect();
+    let all: Vec<DecoderInput> = fits.into_iter().map(|f| f.0).collect();
+    Ok(gather(&all, &choice))
 }
