@@ -149,13 +149,19 @@ impl Decomposer {
     /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
     /// Among the gains tried whose error is within `EXPOSURE_TIE` of the least, the one with
     /// the smallest camera |b| is kept (b jumps between near-equal fits; the prior's choice).
+    /// Each try's light and camera search keeps its least-error fit (`[model.search] tie` 0).
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
         type Try = (f64, f64, f64, Decomposed);
         let mut tried: Vec<Try> = Vec::new();
+        // Every try keeps the light and camera search's least-error fit: with the blood-level
+        // prior's choice among near-ties, the random-gain albedos lost 0.09 of fblood r
+        // (README, "Exposure").
+        let mut plain = self.refine;
+        plain.search.tie = 0.0;
         let consider = |tried: &mut Vec<Try>, lg: f64| -> Result<()> {
             let g = f64::exp2(lg);
             let scaled: Vec<f32> = rgb.iter().map(|v| v / g as f32).collect();
-            let d = self.linear(file, scaled.clone(), mask.to_vec())?;
+            let d = self.linear_with(file, scaled.clone(), mask.to_vec(), plain)?;
             let e = relative_error(&scaled, &d.recon_hwc, mask);
             let b2: f64 = d.params["camera"]["b"].as_array().map_or(0.0, |b| {
                 b.iter().filter_map(|v| v.as_f64()).map(|v| v * v).sum()
@@ -208,7 +214,7 @@ impl Decomposer {
             "relative_error": best_e,
             "least_relative_error": least,
             "tie": EXPOSURE_TIE,
-            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b|",
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b|; every try keeps the light and camera search's least-error fit (no blood-level prior, [model.search] tie 0)",
         });
         Ok(best)
     }
@@ -216,6 +222,17 @@ impl Decomposer {
     /// Decompose linear RGB `rgb` (planar, [3·H·W] at the run's size) with `mask` [H·W];
     /// `file` names it.
     pub fn linear(&self, file: &Path, rgb: Vec<f32>, mask: Vec<f32>) -> Result<Decomposed> {
+        self.linear_with(file, rgb, mask, self.refine)
+    }
+
+    /// `linear` with the refinement `refine` instead of the decomposer's own.
+    fn linear_with(
+        &self,
+        file: &Path,
+        rgb: Vec<f32>,
+        mask: Vec<f32>,
+        refine: crate::learn::refine::Steps,
+    ) -> Result<Decomposed> {
         let cfg = &self.cfg;
         let decoder = &self.decoder;
         let id = file
@@ -238,8 +255,7 @@ impl Decomposer {
         let (x, mask_t) = data.batch(&[0], &self.device);
         let enc = self.model.forward(x.clone());
         let input = decoder.accept(enc.decoder_input());
-        let (input, dec) =
-            crate::learn::refine::refine_all(decoder, input, x, mask_t, self.refine)?;
+        let (input, dec) = crate::learn::refine::refine_all(decoder, input, x, mask_t, refine)?;
         let light_logits = input.light_logits.clone();
         let camera_logits = input.camera_logits.clone();
         let masked = |v: Vec<f32>| {
@@ -267,7 +283,7 @@ impl Decomposer {
         let bands = decoder.grid.len();
         let params = json!({
             "source": file.display().to_string(),
-            "reconstruction": reconstruction(&given, &recon_hwc, &mask, self.refine.fit.luminance_weight),
+            "reconstruction": reconstruction(&given, &recon_hwc, &mask, refine.fit.luminance_weight),
             "light": {
                 "weights": dec.light_weights.map(to_vec).map(|w| ILLUMINANT_NAMES.iter().zip(w).map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()),
                 "cct_k": dec.cct.map(to_vec).map(|c| c[0]),
@@ -284,8 +300,8 @@ impl Decomposer {
                       "fblood": "physical blood volume fraction, float32 [H, W], 0 outside the mask",
                       "size": size },
             "run": self.run.display().to_string(),
-            "refine_steps": { "scene": self.refine.scene, "maps": self.refine.maps },
-            "fit": { "luminance_weight": self.refine.fit.luminance_weight, "camera_prior": self.refine.fit.camera_prior },
+            "refine_steps": { "scene": refine.scene, "maps": refine.maps },
+            "fit": { "luminance_weight": refine.fit.luminance_weight, "camera_prior": refine.fit.camera_prior },
             "seed": cfg.seed,
             "versions": crate::io::versions(),
         });

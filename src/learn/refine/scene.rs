@@ -378,6 +378,36 @@ pub fn refine_scene(
     Ok((input, current))
 }
 
+/// Per image, which fit to keep: the least squared error `errs[c][i]` (non-finite: never
+/// better); of the fits within `tie` of it, the one whose mean log blood `log_level[c][i]` is
+/// nearest `prior_ln`. Ties keep the earlier fit.
+fn choose_fits(errs: &[&[f32]], log_level: &[Vec<f64>], tie: f64, prior_ln: f64) -> Vec<usize> {
+    let n = errs.first().map_or(0, |e| e.len());
+    (0..n)
+        .map(|i| {
+            let e = |c: usize| {
+                let v = errs[c][i];
+                if v.is_finite() {
+                    v as f64
+                } else {
+                    f64::INFINITY
+                }
+            };
+            let least = (0..errs.len()).map(e).fold(f64::INFINITY, f64::min);
+            let mut best = (0..errs.len()).find(|&c| e(c) == least).unwrap_or(0);
+            if tie > 0.0 && least.is_finite() {
+                let d = |c: usize| (log_level[c][i] - prior_ln).abs();
+                for c in 0..errs.len() {
+                    if e(c) <= least * (1.0 + tie) && d(c) < d(best) {
+                        best = c;
+                    }
+                }
+            }
+            best
+        })
+        .collect()
+}
+
 /// The coarse light and camera search of `search_scene` (`[model.search]`): from the encoder's
 /// prediction and from each start of `scene::scene_candidates`, the maps get `map_steps`
 /// maps-only steps; each image's `keep` best starts then get `joint_steps` joint steps, and
@@ -588,31 +618,36 @@ pub fn search_scene(
                 .collect()
         })
         .collect();
-    // Each image's fit: the least error; of those within `tie` of it, the blood level nearest
-    // the prior's.
-    let choice: Vec<usize> = (0..n)
-        .map(|i| {
-            let e = |c: usize| {
-                let v = fits[c].1[i];
-                if v.is_finite() {
-                    v as f64
-                } else {
-                    f64::INFINITY
-                }
-            };
-            let least = (0..fits.len()).map(e).fold(f64::INFINITY, f64::min);
-            let mut best = (0..fits.len()).find(|&c| e(c) == least).unwrap_or(0);
-            if tie > 0.0 && least.is_finite() {
-                let d = |c: usize| (log_level[c][i] - level.ln()).abs();
-                for c in 0..fits.len() {
-                    if e(c) <= least * (1.0 + tie) && d(c) < d(best) {
-                        best = c;
-                    }
-                }
-            }
-            best
-        })
-        .collect();
+    let errs: Vec<&[f32]> = fits.iter().map(|f| f.1.as_slice()).collect();
+    let choice = choose_fits(&errs, &log_level, tie, level.ln());
     let all: Vec<DecoderInput> = fits.into_iter().map(|f| f.0).collect();
     Ok(gather(&all, &choice))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::choose_fits;
+
+    /// The least error wins without a tie share; within it, the blood level nearest the prior;
+    /// outside it never; non-finite errors never win, and an all-NaN image keeps the first fit.
+    #[test]
+    fn the_blood_level_prior_decides_only_among_fits_within_the_tie() {
+        let errs: [&[f32]; 3] = [
+            &[1.0, 1.0, f32::NAN],
+            &[1.1, 2.0, f32::NAN],
+            &[f32::NAN, 0.9, f32::NAN],
+        ];
+        let prior = 0.02f64.ln();
+        let levels = vec![
+            vec![0.06f64.ln(); 3],
+            vec![0.021f64.ln(); 3],
+            vec![0.02f64.ln(); 3],
+        ];
+        assert_eq!(choose_fits(&errs, &levels, 0.0, prior), vec![0, 2, 0]);
+        // Image 0: fit 1 is within 20 % and nearer the prior; image 1: fit 1 is 2.2× the
+        // least, outside the share, and fit 2 is the least anyway.
+        assert_eq!(choose_fits(&errs, &levels, 0.2, prior), vec![1, 2, 0]);
+        // A share too small for fit 1.
+        assert_eq!(choose_fits(&errs, &levels, 0.05, prior), vec![0, 2, 0]);
+    }
 }
