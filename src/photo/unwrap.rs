@@ -224,7 +224,7 @@ pub fn unwrap(
     let (w, h) = (photo.width as f64, photo.height as f64);
     let fit = fit(&mesh.positions, &landmarks.points, w, h)?;
     let (covered, texels) = visible_texels(photo, landmarks, mesh, &fit, opts);
-    if texels.len() < 50 {
+    if texels.len() < MIN_FIT_TEXELS {
         return Err(Error::invalid(
             "landmarks",
             format!(
@@ -235,20 +235,27 @@ pub fn unwrap(
     }
     // The light is fitted to the face as a run sees it (64², each pixel the mean of its
     // texels): their photo noise averages out before the log, as it will in the decomposition.
-    let blocks = block_texels(&texels, opts.size, (opts.size / FIT_SIDE).max(1));
+    // A face whose kept texels are too scattered to fill that many blocks is fitted texel by
+    // texel.
+    let blocked = block_texels(&texels, opts.size, (opts.size / FIT_SIDE).max(1));
+    let blocks: &[Texel] = if blocked.len() >= MIN_FIT_TEXELS {
+        &blocked
+    } else {
+        &texels
+    };
     let weights = match opts.fit {
         LightFit::Red => None,
-        LightFit::Model => model_weights(&blocks)?,
+        LightFit::Model => model_weights(blocks)?,
         LightFit::Pigment => {
-            match residual_log_covariance(&blocks).and_then(|r| constrained_minimum(&r)) {
+            match residual_log_covariance(blocks).and_then(|r| constrained_minimum(&r)) {
                 Some(w) => Some(w),
-                None => model_weights(&blocks)?,
+                None => model_weights(blocks)?,
             }
         }
     };
     let (sh_grey, rel_rms) = match &weights {
-        Some(w) => fit_white_sh(&blocks, &|c| brightness(c, w), PIGMENT_BAND2_RIDGE),
-        None => fit_white_sh(&blocks, &|c| c[0], RED_BAND2_RIDGE),
+        Some(w) => fit_white_sh(blocks, &|c| brightness(c, w), PIGMENT_BAND2_RIDGE),
+        None => fit_white_sh(blocks, &|c| c[0], RED_BAND2_RIDGE),
     };
     let k9 = deca_constants();
     let n = opts.size;
@@ -295,8 +302,11 @@ pub fn unwrap(
 /// The side of the grid the light is fitted on (`block_texels`).
 const FIT_SIDE: usize = 64;
 
+/// The fewest texels (or blocks) the SH light is fitted to.
+const MIN_FIT_TEXELS: usize = 50;
+
 /// Texels averaged over `b`×`b` blocks of the `n`² UV grid (colour, and normal renormalised),
-/// for the blocks at least half kept.
+/// for the blocks at least half kept; a block's `k` is its index on the block grid.
 fn block_texels(texels: &[Texel], n: usize, b: usize) -> Vec<Texel> {
     let nb = n.div_ceil(b);
     let mut acc = vec![([0.0; 3], [0.0; 3], 0usize); nb * nb];

@@ -593,15 +593,13 @@ pub fn search_scene(
             prior,
         )?);
     }
-    if fits.is_empty() {
-        return Ok(input);
-    }
     let (tie, level) = (search.tie, search.blood_level.max(1e-6));
     let m = to_vec(mask.clone());
     let pm = m.len() / n;
-    // Each fit's masked mean log blood fraction per image.
+    // Each fit's masked mean log blood fraction per image (read only with a tie share).
     let log_level: Vec<Vec<f64>> = fits
         .iter()
+        .filter(|_| tie > 0.0)
         .map(|f| {
             let u = to_vec(f.0.u_blood.clone());
             let pu = u.len() / n;
