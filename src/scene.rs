@@ -112,7 +112,25 @@ pub struct VideoEffects {
     pub intensity: Option<Intensity>,
     pub motion: Option<Motion>,
     pub exposure: Option<Exposure>,
+    /// The camera that records a decomposed face's video (`--albedo` or `--photo` with a
+    /// checkpoint) where `[camera]` fixes none: a database camera's name (absent:
+    /// [`DEFAULT_DECOMPOSITION_CAMERA`]), or `fitted` for the PCA camera the decomposition
+    /// fitted. That camera reproduces the albedo's colour but is not one a camera has (README:
+    /// unidentifiable without calibration), and under it a dark skin's sRGB blue can brighten
+    /// with blood, which POS cancels; a real sensor records the pulse as a camera would
+    /// (README, "The pulse through decompose"). A simulated truth keeps its own camera.
+    pub decomposition_camera: Option<String>,
 }
+
+/// What [`VideoEffects::decomposition_camera`] resolves to before the database is read.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DecompositionCamera {
+    Fitted,
+    Named(String),
+}
+
+/// The camera of a decomposition's video unless the scene says (`[video] decomposition_camera`).
+pub const DEFAULT_DECOMPOSITION_CAMERA: &str = "Nokia N900";
 
 /// Exposure set once per video (a locked auto-exposure): one gain so the mean skin luminance
 /// of the unmodulated face is `target` (linear), before noise, so a longer exposure collects
@@ -185,8 +203,25 @@ impl Default for Motion {
 }
 
 impl VideoEffects {
+    /// `decomposition_camera` read: `fitted` or a camera's name (checked against the database
+    /// where it is used).
+    pub fn decomposition_camera(&self) -> Result<DecompositionCamera> {
+        match self.decomposition_camera.as_deref().map(str::trim) {
+            None => Ok(DecompositionCamera::Named(
+                DEFAULT_DECOMPOSITION_CAMERA.to_string(),
+            )),
+            Some("fitted") => Ok(DecompositionCamera::Fitted),
+            Some("") => Err(Error::invalid(
+                "video.decomposition_camera",
+                "\"fitted\" or a database camera's name, got an empty string",
+            )),
+            Some(name) => Ok(DecompositionCamera::Named(name.to_string())),
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, expected: String| Err(Error::invalid(field, expected));
+        self.decomposition_camera()?;
         if let Some(n) = &self.noise {
             if !(n.full_well_e.is_finite() && n.full_well_e >= 1.0) {
                 return bad(

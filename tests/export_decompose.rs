@@ -257,6 +257,8 @@ fn synthesize_from_the_sample_photo() {
     }
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
+    // A decomposition's video is recorded by a real sensor by default.
+    assert_eq!(meta["camera"], "Nokia N900");
     let src = &meta["source"];
     let gain = src["exposure_gain"].as_f64().unwrap();
     assert!(gain.is_finite() && gain > 0.0, "{gain}");
@@ -338,4 +340,87 @@ fn synthesize_from_the_sample_photo() {
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(err.contains("line 10"), "{err}");
     assert!(!out2.exists());
+}
+
+/// `[video] decomposition_camera`: a decomposition's video is recorded by a database camera
+/// (Nokia N900 unless the scene names another), by the fitted camera with `fitted`, by the
+/// scene's camera where `[camera]` fixes one; an unknown or empty name exits 2 naming the field
+/// and leaves nothing.
+#[test]
+fn a_decompositions_video_is_recorded_by_a_real_sensor() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny_run(tmp.path());
+    let sim = tmp.path().join("sim");
+    bin()
+        .args(["simulate", "--out", sim.to_str().unwrap()])
+        .args(["--count", "1", "--size", "16", "--seed", "9"])
+        .assert()
+        .success();
+    let albedo = sim.join("albedo").join("sim_00000.png");
+    let video = |name: &str, scene: Option<&str>| {
+        let out = tmp.path().join(name);
+        let mut cmd = bin();
+        cmd.arg("synthesize")
+            .arg("--albedo")
+            .arg(&albedo)
+            .arg("--checkpoint")
+            .arg(&run)
+            .args([
+                "--ppg",
+                "synthetic:hr=75",
+                "--seconds",
+                "1",
+                "--npy",
+                "--out",
+            ])
+            .arg(&out);
+        if let Some(text) = scene {
+            let p = tmp.path().join(format!("{name}.toml"));
+            std::fs::write(&p, text).unwrap();
+            cmd.arg("--scene").arg(&p);
+        }
+        (cmd.output().unwrap(), out)
+    };
+    let camera = |out: &Path| -> serde_json::Value {
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
+        meta["camera"].clone()
+    };
+    let npy = |out: &Path| std::fs::read(out.join("video.npy")).unwrap();
+    let (o, sensor) = video("sensor", None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(camera(&sensor), "Nokia N900");
+    let (o, fitted) = video(
+        "fitted",
+        Some("[video]\ndecomposition_camera = \"fitted\"\n"),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(camera(&fitted), "fitted");
+    assert_ne!(npy(&sensor), npy(&fitted), "another camera, other frames");
+    let (o, canon) = video(
+        "canon",
+        Some("[video]\ndecomposition_camera = \"canon 40d\"\n"),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(camera(&canon), "Canon 40D", "the database's own spelling");
+    let (o, scene) = video(
+        "scene",
+        Some("[camera]\nmode = \"fixed\"\nname = \"Canon 40D\"\n"),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(camera(&scene), "scene");
+    assert_eq!(npy(&scene), npy(&canon), "the same camera either way");
+    for (name, text) in [
+        (
+            "unknown",
+            "[video]\ndecomposition_camera = \"Nokia N9000\"\n",
+        ),
+        ("empty", "[video]\ndecomposition_camera = \"\"\n"),
+    ] {
+        let (o, out) = video(name, Some(text));
+        assert_eq!(o.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("video.decomposition_camera"), "{name}: {err}");
+        assert!(!out.exists(), "nothing left for {name}");
+    }
 }

@@ -108,6 +108,10 @@ fn synthesize_writes_frames_ground_truth_and_provenance_deterministically() {
         serde_json::from_slice(&std::fs::read(a.join("meta.json")).unwrap()).unwrap();
     assert_eq!(meta["seed"], 1);
     assert_eq!(meta["frames"], 120);
+    assert_eq!(
+        meta["camera"], "truth",
+        "a simulated truth keeps its own camera"
+    );
     assert!(meta["versions"]["biofacenet"].is_string());
     assert!(meta["scene"]["video"]["noise"]["full_well_e"].is_number());
     assert!(

@@ -224,7 +224,7 @@ fn run_job(
 /// Synthesize and recover: one simulated albedo per Fitzpatrick type (128 px, seed 2027), the
 /// two shipped recordings, the `webcam` and `noise` scenes, a negative control (no modulation)
 /// per type, and, with a checkpoint, the round trip through `decompose` (in the webcam scene and
-/// in `video_phone`, the same effects recorded by a real sensor).
+/// in `video_fitted_camera`, the same effects recorded by the decomposition's fitted camera).
 pub fn pulse_round_trip(
     quick: bool,
     checkpoint: Option<&Path>,
@@ -317,10 +317,10 @@ pub fn pulse_round_trip(
             scenes[0],
             &mut rows,
         )?;
-        // Through `decompose`: rendered under the decomposition's own light and camera (the
-        // webcam scene), and under its light with a real sensor (`video_phone`).
+        // Through `decompose`: under the decomposition's light, recorded by a real sensor (the
+        // webcam scene's default) and by the camera the decomposition fitted.
         let decomposed: &[&str] = if checkpoint.is_some() {
-            &[scenes[0], "video_phone"]
+            &[scenes[0], "video_fitted_camera"]
         } else {
             &[]
         };

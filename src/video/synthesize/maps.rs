@@ -268,6 +268,7 @@ mod tests {
             grid: crate::spectra::Grid::paper(),
             light: Vec::new(),
             camera: [Vec::new(), Vec::new(), Vec::new()],
+            camera_from: crate::video::synthesize::sources::CameraFrom::Truth,
             describe: serde_json::Value::Null,
         };
         let mut uv: Vec<[f64; 2]> = (0..5003)

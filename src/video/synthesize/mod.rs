@@ -87,6 +87,7 @@ fn job_source(
         }
     };
     source.apply_scene(scene)?;
+    source.set_decomposition_camera(scene)?;
     if let Some(size) = job.size {
         if !(8..=2048).contains(&size) {
             return Err(Error::invalid("--size", format!("8..=2048 px, got {size}")));
@@ -242,6 +243,7 @@ pub fn synthesize(
             "blood_scale": { "min": scale.iter().copied().fold(f64::MAX, f64::min), "max": scale.iter().copied().fold(f64::MIN, f64::max),
                              "ppg_typical_beat": { "centre": beat.0, "half_peak_to_peak": beat.1, "window_s": BEAT_WINDOW_S } },
             "render_path": path_name,
+            "camera": source.camera_from,
             "exposure_gain": plan.exposure_gain,
             "table_size": table.as_ref().map(|t| t.size),
             "table_spot_check_max_abs_err_linear": table_err,

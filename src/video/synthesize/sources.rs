@@ -8,9 +8,34 @@ use serde_json::json;
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
 use crate::physics::light::LightBasis;
-use crate::scene::{FixedCamera, Scene};
+use crate::scene::{DecompositionCamera, FixedCamera, Scene};
 use crate::simulate::Truth;
 use crate::spectra::{CameraDatabase, Grid};
+
+/// Where a video's camera comes from; meta.json records it as `truth`, `fitted`, `scene` or
+/// the sensor's name.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraFrom {
+    /// A simulated truth's own.
+    Truth,
+    /// The PCA camera a decomposition fitted (`[video] decomposition_camera = "fitted"`).
+    Fitted,
+    /// `[camera]` fixes it.
+    Scene,
+    /// The database camera that records a decomposition's video.
+    Sensor(String),
+}
+
+impl serde::Serialize for CameraFrom {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(match self {
+            Self::Truth => "truth",
+            Self::Fitted => "fitted",
+            Self::Scene => "scene",
+            Self::Sensor(name) => name,
+        })
+    }
+}
 
 /// Skin maps with the light and camera they are seen under.
 pub struct Source {
@@ -22,6 +47,8 @@ pub struct Source {
     pub grid: Grid,
     pub light: Vec<f64>,
     pub camera: Rgb<Vec<f64>>,
+    /// Where `camera` comes from (meta.json's `camera`).
+    pub camera_from: CameraFrom,
     pub describe: serde_json::Value,
 }
 
@@ -90,6 +117,7 @@ impl Source {
             grid,
             light,
             camera: cam,
+            camera_from: CameraFrom::Truth,
             describe: json!({ "truth": spec.display().to_string(), "skin_type": truth.skin_type,
                               "light_weights": truth.light_weights, "cct_k": truth.cct_k,
                               "camera_b": truth.camera_b, "camera_name": truth.camera_name }),
@@ -113,6 +141,7 @@ impl Source {
             grid,
             light,
             camera,
+            camera_from: CameraFrom::Truth,
             describe: json!({ "sample": sample.truth }),
         })
     }
@@ -143,6 +172,7 @@ impl Source {
             grid: d.grid.clone(),
             light: d.light.clone(),
             camera: d.sensitivities.clone(),
+            camera_from: CameraFrom::Fitted,
             describe,
         }
     }
@@ -164,6 +194,28 @@ impl Source {
                     CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &self.grid)
                 }
             };
+            self.camera_from = CameraFrom::Scene;
+        }
+        Ok(())
+    }
+
+    /// A decomposition's video camera where the scene fixes none (`[video]
+    /// decomposition_camera`): a database camera by default, the fitted one with `fitted`.
+    /// A simulated truth keeps its own.
+    pub fn set_decomposition_camera(&mut self, scene: &Scene) -> Result<()> {
+        if self.camera_from != CameraFrom::Fitted {
+            return Ok(());
+        }
+        if let DecompositionCamera::Named(n) = scene.video.decomposition_camera()? {
+            let db = CameraDatabase::load()?;
+            let index = db.find(&n).map_err(|e| match e {
+                Error::Invalid { expected, .. } => {
+                    Error::invalid("video.decomposition_camera", expected)
+                }
+                other => other,
+            })?;
+            self.camera = camera::named_sensitivities(&db, index, &self.grid, true);
+            self.camera_from = CameraFrom::Sensor(db.names[index].clone());
         }
         Ok(())
     }
