@@ -1,6 +1,6 @@
 //! The photo fit's knobs on an unwrapped photo albedo: for each `luminance_weight` α (and
 //! camera prior), the decomposition `synthesize --photo` would make (the run, the exposure
-//! search's 4 rounds), and what a face-appearance user checks on it: the blood and melanin means
+//! search's rounds, `DEFAULT_EXPOSURE_ROUNDS`), and what a face-appearance user checks on it: the blood and melanin means
 //! on the forehead, cheeks and lips (`photo::regions`), the camera b, the exposure gain, and the
 //! reconstruction's PSNR (the decoded albedo alone, and with the per-pixel shading the fit
 //! allows); then, per region, the input's and the decoded albedo's R/G, B/G and G (linear).

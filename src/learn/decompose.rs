@@ -148,7 +148,8 @@ impl Decomposer {
     /// best, one halving per further round (`exposure_rounds`; 3 rounds on an input near the
     /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
     /// Among the gains tried whose error is within `EXPOSURE_TIE` of the least, the one with
-    /// the smallest camera |b| is kept (b jumps between near-equal fits; the prior's choice).
+    /// the smallest camera |b| is kept (b jumps between near-equal fits; the prior's choice),
+    /// and of equal |b| (a scene that fixes the camera) the least error.
     /// Each try's light and camera search keeps its least-error fit (`[model.search] tie` 0).
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
         type Try = (f64, f64, f64, Decomposed);
@@ -193,10 +194,7 @@ impl Decomposer {
             step /= 2.0;
         }
         let least = tried.iter().map(|t| t.1).fold(f64::INFINITY, f64::min);
-        let pick = (0..tried.len())
-            .filter(|&k| tried[k].1 <= least * (1.0 + EXPOSURE_TIE))
-            .min_by(|&a, &b| tried[a].2.total_cmp(&tried[b].2))
-            .unwrap_or(0);
+        let pick = pick_gain(&tried.iter().map(|t| (t.1, t.2)).collect::<Vec<_>>());
         let record: Vec<serde_json::Value> = tried
             .iter()
             .map(|t| json!({ "log2_gain": t.0, "relative_error": t.1, "camera_b": t.3.params["camera"]["b"] }))
@@ -214,7 +212,7 @@ impl Decomposer {
             "relative_error": best_e,
             "least_relative_error": least,
             "tie": EXPOSURE_TIE,
-            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b|; every try keeps the light and camera search's least-error fit (no blood-level prior, [model.search] tie 0)",
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b| (then the least error); every try keeps the light and camera search's least-error fit (no blood-level prior, [model.search] tie 0)",
         });
         Ok(best)
     }
@@ -379,6 +377,19 @@ pub const EXPOSURE_TIE: f64 = 0.05;
 /// How far the exposure search reaches: ×2^±4.
 pub const MAX_EXPOSURE_STOPS: f64 = 4.0;
 
+/// Which of the exposure search's tries `(relative error, |b|²)` to keep: of those within
+/// `EXPOSURE_TIE` of the least error, the smallest |b|, and of equal |b| (a scene that fixes the
+/// camera has b = 0 for every gain) the least error.
+fn pick_gain(tried: &[(f64, f64)]) -> usize {
+    let least = tried.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+    (0..tried.len())
+        .filter(|&k| tried[k].0 <= least * (1.0 + EXPOSURE_TIE))
+        .min_by(|&a, &b| {
+            (tried[a].1.total_cmp(&tried[b].1)).then(tried[a].0.total_cmp(&tried[b].0))
+        })
+        .unwrap_or(0)
+}
+
 /// Σ over the mask of |x − r|², over Σ |x|²: x planar [3·n], r interleaved [n·3].
 fn relative_error(x: &[f32], r: &[f64], mask: &[f32]) -> f64 {
     let n = mask.len();
@@ -501,6 +512,18 @@ fn camera_logits_fixed(cfg: &TrainConfig) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The exposure search keeps, within the tie, the smallest |b|; of equal |b| the least
+    /// error (a fixed camera: b = 0 everywhere); outside the tie, never.
+    #[test]
+    fn the_exposure_pick_is_the_smallest_b_then_the_least_error() {
+        // Within 5 % of the least (1.0): the second has the smallest |b|.
+        assert_eq!(pick_gain(&[(1.0, 0.5), (1.04, 0.1), (1.2, 0.0)]), 1);
+        // Equal |b|: the least error, wherever it was tried.
+        assert_eq!(pick_gain(&[(1.03, 0.0), (1.0, 0.0), (1.01, 0.0)]), 1);
+        assert_eq!(pick_gain(&[]), 0);
+        assert_eq!(pick_gain(&[(f64::INFINITY, 0.0), (2.0, 1.0)]), 1);
+    }
 
     #[test]
     fn relative_error_is_scale_free_and_ignores_masked_pixels() {

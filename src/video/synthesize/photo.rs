@@ -17,7 +17,7 @@ use crate::video::synthesize::plan::PhotoFit;
 use crate::video::synthesize::sources::Source;
 
 /// Exposure search rounds `synthesize --photo` uses unless told (`decompose --exposure`).
-pub const DEFAULT_EXPOSURE_ROUNDS: usize = 4;
+pub const DEFAULT_EXPOSURE_ROUNDS: usize = 6;
 
 /// What the photo fixes for the video besides the maps.
 pub struct PhotoStart {
