@@ -10,14 +10,15 @@
 //! unlit and not unwrapped: what 8 bits alone keep of the blood; the one after it, the true albedo
 //! on the unwrap's kept texels only: what the smaller mask alone costs.
 //!
-//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT] [SEED]
+//!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT] [SEED] [EDGE_PX]
 //!
 //! SH_PRESET (default `side`): the photo's light, e.g. `ambient` for shading that is the same
 //! everywhere (what is lost to the lighting estimate, against what is lost to the unwrap itself).
 //! FIT (default `colour`): `paper` decomposes both albedos as `synthesize --photo` does by
 //! default (`Decomposer::paper_photo_fit`), `shading` as its `--photo-fit shading` does
 //! (`Decomposer::photo_fit`); `WEIGHT[,PRIOR]` sets `Fit::luminance_weight` (and
-//! `Fit::camera_prior`). SEED (default 2027): the albedos' simulation seed.
+//! `Fit::camera_prior`). SEED (default 2027): the albedos' simulation seed. EDGE_PX (default 0):
+//! `unwrap --edge-px`, the texels beside a texel not kept dropped.
 
 use std::path::Path;
 
@@ -64,16 +65,9 @@ fn within(a: &mut Agreement, pred: &[f32], truth: &[f32], inside: &[usize]) {
     }
 }
 
-fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.is_empty() {
-        bail!(
-            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|paper|shading|WEIGHT[,PRIOR]] [SEED]"
-        );
-    }
-    let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
-    dec.exposure_rounds = args.get(1).map(|v| v.parse()).transpose()?.unwrap_or(0);
-    match args.get(3).map(String::as_str) {
+/// FIT: how both albedos are decomposed (`colour`, `paper`, `shading` or `WEIGHT[,PRIOR]`).
+fn set_fit(dec: &mut Decomposer, fit: Option<&str>) -> Result<()> {
+    match fit {
         None | Some("colour") => {}
         Some("shading") => dec.photo_fit(),
         Some("paper") => dec.paper_photo_fit(),
@@ -90,7 +84,21 @@ fn main() -> Result<()> {
             }
         }
     }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.is_empty() {
+        bail!(
+            "usage: unwrap_round_trip RUN [EXPOSURE_ROUNDS] [SH_PRESET] [colour|paper|shading|WEIGHT[,PRIOR]] [SEED] [EDGE_PX]"
+        );
+    }
+    let mut dec = Decomposer::open(Path::new(&args[0]), Backend::Flex)?;
+    dec.exposure_rounds = args.get(1).map(|v| v.parse()).transpose()?.unwrap_or(0);
+    set_fit(&mut dec, args.get(3).map(String::as_str))?;
     let seed: u64 = args.get(4).map(|v| v.parse()).transpose()?.unwrap_or(2027);
+    let edge_px: f64 = args.get(5).map(|v| v.parse()).transpose()?.unwrap_or(0.0);
     let s = dec.cfg.data.size;
     let sim = Simulator::new(N, &Scene::default())?.with_layout(Layout::Mesh)?;
     let mesh = Mesh::canonical()?;
@@ -129,7 +137,11 @@ fn main() -> Result<()> {
         let exposure = 0.18 / mean.max(1e-6);
         let lit = sh.map(|c| c.map(|v| v * exposure));
         let (photo, landmarks) = render_photo(&albedo, &mesh, &pose, &lit, 512, 24.0);
-        let mut u: Unwrapped = unwrap(&photo, &landmarks, &mesh, &UnwrapOptions::default())?;
+        let uo = UnwrapOptions {
+            edge_px,
+            ..UnwrapOptions::default()
+        };
+        let mut u: Unwrapped = unwrap(&photo, &landmarks, &mesh, &uo)?;
         let (mut tu, mut uu) = (0.0, 0.0);
         for k in (0..N * N).filter(|&k| u.mask[k] && truth.mask[k]) {
             for c in 0..3 {

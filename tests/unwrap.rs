@@ -235,6 +235,45 @@ fn the_sample_photo_unwraps_and_bad_inputs_are_refused() {
     // A near-frontal portrait: yaw and roll within a few degrees.
     assert!(meta["fit"]["pose"]["yaw_deg"].as_f64().unwrap().abs() < 10.0);
     assert!(meta["versions"]["biofacenet"].is_string());
+    assert_eq!(meta["stats"]["edge_texels"], 0, "no edge margin by default");
+    // `--edge-px 3`: fewer texels, every one of them kept before; a bad margin exits 2.
+    let edged = dir.path().join("uw_edge");
+    let o = bin()
+        .args(["unwrap", "--image", &sample("astronaut.png")])
+        .args([
+            "--landmarks",
+            &sample("astronaut_landmarks.csv"),
+            "--edge-px",
+            "3",
+        ])
+        .arg("--out")
+        .arg(&edged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mask_e = image::open(edged.join("mask.png")).unwrap().to_luma8();
+    let kept_e = mask_e.pixels().filter(|p| p.0[0] == 255).count();
+    assert!(kept_e > 0 && kept_e < kept, "{kept_e} of {kept}");
+    assert!(
+        mask_e
+            .pixels()
+            .zip(mask.pixels())
+            .all(|(e, m)| e.0[0] <= m.0[0])
+    );
+    let o = bin()
+        .args(["unwrap", "--image", &sample("astronaut.png")])
+        .args([
+            "--landmarks",
+            &sample("astronaut_landmarks.csv"),
+            "--edge-px=-1",
+        ])
+        .arg("--out")
+        .arg(dir.path().join("uw_bad"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--edge-px"));
+    assert!(!dir.path().join("uw_bad").exists());
     // Existing output without --force.
     let again = run(
         &sample("astronaut.png"),

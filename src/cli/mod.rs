@@ -88,6 +88,10 @@ pub struct UnwrapArgs {
     /// Drop texels darker than this share of the median skin luminance (hair, brows); 0: none.
     #[arg(long, default_value_t = 0.5)]
     pub min_luminance: f64,
+    /// Drop texels within this many photo pixels of a texel not kept (the eyes, mouth, hair or
+    /// background mix into the photo's pixels there); 0: none.
+    #[arg(long, default_value_t = 0.0)]
+    pub edge_px: f64,
     #[arg(long)]
     pub force: bool,
 }
@@ -623,6 +627,12 @@ fn bench(a: BenchArgs, backend: Backend) -> Result<()> {
 }
 
 fn unwrap(a: UnwrapArgs) -> Result<()> {
+    if !(a.edge_px.is_finite() && (0.0..=64.0).contains(&a.edge_px)) {
+        return Err(Error::invalid(
+            "--edge-px",
+            format!("photo pixels in [0, 64], got {}", a.edge_px),
+        ));
+    }
     if !(a.min_luminance.is_finite() && (0.0..1.0).contains(&a.min_luminance)) {
         return Err(Error::invalid(
             "--min-luminance",
@@ -645,6 +655,7 @@ fn unwrap(a: UnwrapArgs) -> Result<()> {
             fit: a.light_fit,
             normals: a.normals,
             min_luminance: a.min_luminance,
+            edge_px: a.edge_px,
         },
         force: a.force,
     };

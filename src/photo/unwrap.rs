@@ -93,6 +93,10 @@ pub struct UnwrapOptions {
     /// Drop texels whose albedo luminance is below this share of the kept texels' median
     /// (hair over the forehead, brows, deep shadow); 0: keep all.
     pub min_luminance: f64,
+    /// Drop texels whose photo position is within this many photo pixels (in UV texels at the
+    /// face's median texel spacing) of a texel not kept: the photo's pixels there mix the skin
+    /// with the eyes, mouth, brows, hair or background beside it. 0: keep them.
+    pub edge_px: f64,
 }
 
 const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -133,6 +137,7 @@ impl Default for UnwrapOptions {
             fit: LightFit::Pigment,
             normals: Normals::Canonical,
             min_luminance: 0.5,
+            edge_px: 0.0,
         }
     }
 }
@@ -151,6 +156,8 @@ pub struct Stats {
     pub clipped_texels: usize,
     /// Texels dropped as too dark for skin (hair, brows, deep shadow: `min_luminance`).
     pub dark_texels: usize,
+    /// Texels dropped beside a texel not kept (`edge_px`).
+    pub edge_texels: usize,
 }
 
 /// An unwrapped photo.
@@ -165,6 +172,45 @@ pub struct Unwrapped {
     pub sh: Coefficients,
     pub fit: Fit,
     pub stats: Stats,
+}
+
+/// Unmask the kept texels within `edge_px` photo pixels of a texel not kept (off the mesh, in
+/// an opening, hidden, turned away or dropped as dark): a square of r texels, r the distance
+/// over the median photo spacing of horizontally adjacent kept texels, rounded up. How many.
+fn drop_edges(texels: &[Texel], mask: &mut [bool], n: usize, edge_px: f64) -> usize {
+    if edge_px <= 0.0 {
+        return 0;
+    }
+    let mut at = vec![None; n * n];
+    for t in texels {
+        at[t.k] = Some(t.p);
+    }
+    let mut spacing: Vec<f64> = (0..n * n)
+        .filter(|&k| k % n + 1 < n && mask[k] && mask[k + 1])
+        .filter_map(|k| Some((at[k]?, at[k + 1]?)))
+        .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if spacing.is_empty() {
+        return 0;
+    }
+    spacing.sort_by(f64::total_cmp);
+    let r = (edge_px / spacing[spacing.len() / 2]).ceil().min(n as f64) as usize;
+    let before = mask.to_vec();
+    let mut dropped = 0;
+    for k in (0..n * n).filter(|&k| before[k]) {
+        let (x, y) = (k % n, k / n);
+        let beside = x < r
+            || y < r
+            || x + r >= n
+            || y + r >= n
+            || (y - r..=y + r).any(|yy| (x - r..=x + r).any(|xx| !before[yy * n + xx]));
+        if beside {
+            mask[k] = false;
+            dropped += 1;
+        }
+    }
+    dropped
 }
 
 /// Unmask texels whose albedo luminance is below `share` of the masked median; how many.
@@ -204,6 +250,8 @@ fn median_rgb(texels: &[Texel]) -> [f64; 3] {
 /// A kept texel: its index, colour and posed normal.
 struct Texel {
     k: usize,
+    /// Where it is in the photo (pixels; NaN for a block of texels).
+    p: [f64; 2],
     rgb: [f64; 3],
     normal: [f64; 3],
 }
@@ -280,6 +328,7 @@ pub fn unwrap(
         shading[t.k] = s;
     }
     let dark = drop_dark(&albedo, &mut mask, opts.min_luminance);
+    let edge = drop_edges(&texels, &mut mask, n, opts.edge_px);
     let kept = mask.iter().filter(|m| **m).count();
     Ok(Unwrapped {
         size: n,
@@ -295,6 +344,7 @@ pub fn unwrap(
             light_weights: weights,
             clipped_texels: clipped,
             dark_texels: dark,
+            edge_texels: edge,
         },
     })
 }
@@ -323,6 +373,7 @@ fn block_texels(texels: &[Texel], n: usize, b: usize) -> Vec<Texel> {
         .filter(|(_, a)| a.2 * 2 >= b * b)
         .map(|(q, (rgb, nrm, cnt))| Texel {
             k: q,
+            p: [f64::NAN; 2],
             rgb: rgb.map(|v| v / cnt as f64),
             normal: normalize(nrm),
         })
@@ -428,6 +479,7 @@ fn visible_texels(
         }
         texels.push(Texel {
             k,
+            p: [p[0], p[1]],
             rgb: photo.bilinear(p[0], p[1]),
             normal,
         });
@@ -537,4 +589,42 @@ fn fit_white_sh(texels: &[Texel], fit: &dyn Fn([f64; 3]) -> f64, ridge: f64) -> 
         std::array::from_fn(|j| l[j] * scale),
         rms / mean_y.max(1e-12),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `edge_px` over the texels' photo spacing sets the margin: with 2 px between texels and
+    /// 2 px asked, one texel around a hole and along the map's border goes; 0 keeps all.
+    #[test]
+    fn texels_beside_a_texel_not_kept_are_dropped() {
+        let n = 8;
+        let texels: Vec<Texel> = (0..n * n)
+            .map(|k| Texel {
+                k,
+                p: [2.0 * (k % n) as f64, 2.0 * (k / n) as f64],
+                rgb: [0.5; 3],
+                normal: [0.0, 0.0, 1.0],
+            })
+            .collect();
+        let hole = 4 * n + 4;
+        let fresh = || {
+            let mut m = vec![true; n * n];
+            m[hole] = false;
+            m
+        };
+        let mut mask = fresh();
+        assert_eq!(drop_edges(&texels, &mut mask, n, 0.0), 0);
+        assert_eq!(mask, fresh());
+        let dropped = drop_edges(&texels, &mut mask, n, 2.0);
+        // The border ring (64 − 36) and the hole's 8 neighbours.
+        assert_eq!(dropped, 28 + 8);
+        assert!(!mask[3 * n + 3] && !mask[5 * n + 5] && mask[2 * n + 2] && mask[6 * n + 2]);
+        // Twice the margin: two texels.
+        let mut wide = fresh();
+        let dropped = drop_edges(&texels, &mut wide, n, 4.0);
+        assert_eq!(dropped, 63 - wide.iter().filter(|m| **m).count());
+        assert!(!wide[2 * n + 2] && wide.iter().all(|m| !m));
+    }
 }
