@@ -87,7 +87,6 @@ fn job_source(
         }
     };
     source.apply_scene(scene)?;
-    source.set_decomposition_camera(scene)?;
     if let Some(size) = job.size {
         if !(8..=2048).contains(&size) {
             return Err(Error::invalid("--size", format!("8..=2048 px, got {size}")));

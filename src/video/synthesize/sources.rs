@@ -177,46 +177,50 @@ impl Source {
         }
     }
 
-    /// Replace light and camera with the scene's fixed ones, where it fixes them.
+    /// Replace light and camera with the scene's fixed ones, where it fixes them; where it
+    /// fixes no camera, a decomposition's video is recorded by `[video] decomposition_camera`
+    /// (a database camera by default, the fitted one with `fitted`). A simulated truth keeps
+    /// its own camera.
     pub fn apply_scene(&mut self, scene: &Scene) -> Result<()> {
         if let Some(ill) = scene.fixed_light()? {
             let e = LightBasis::new(&self.grid)?.relative(ill);
             let sum: f64 = e.iter().sum();
             self.light = e.iter().map(|v| v / sum).collect();
         }
-        if let Some(cam) = scene.fixed_camera()? {
-            let db = CameraDatabase::load()?;
-            self.camera = match cam {
-                FixedCamera::Named(n) => {
-                    camera::named_sensitivities(&db, db.find(&n)?, &self.grid, true)
+        let (cam, field, sensor) = match scene.fixed_camera()? {
+            Some(cam) => (cam, "camera", false),
+            None if self.camera_from == CameraFrom::Fitted => {
+                match scene.video.decomposition_camera()? {
+                    DecompositionCamera::Named(n) => {
+                        (FixedCamera::Named(n), "video.decomposition_camera", true)
+                    }
+                    DecompositionCamera::Fitted => return Ok(()),
                 }
-                FixedCamera::Pca(b) => {
-                    CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &self.grid)
-                }
-            };
-            self.camera_from = CameraFrom::Scene;
-        }
-        Ok(())
-    }
-
-    /// A decomposition's video camera where the scene fixes none (`[video]
-    /// decomposition_camera`): a database camera by default, the fitted one with `fitted`.
-    /// A simulated truth keeps its own.
-    pub fn set_decomposition_camera(&mut self, scene: &Scene) -> Result<()> {
-        if self.camera_from != CameraFrom::Fitted {
-            return Ok(());
-        }
-        if let DecompositionCamera::Named(n) = scene.video.decomposition_camera()? {
-            let db = CameraDatabase::load()?;
-            let index = db.find(&n).map_err(|e| match e {
-                Error::Invalid { expected, .. } => {
-                    Error::invalid("video.decomposition_camera", expected)
-                }
-                other => other,
-            })?;
-            self.camera = camera::named_sensitivities(&db, index, &self.grid, true);
-            self.camera_from = CameraFrom::Sensor(db.names[index].clone());
-        }
+            }
+            None => return Ok(()),
+        };
+        let db = CameraDatabase::load()?;
+        (self.camera, self.camera_from) = match cam {
+            FixedCamera::Named(n) => {
+                let index = db.find(&n).map_err(|e| match e {
+                    Error::Invalid { expected, .. } => Error::invalid(field, expected),
+                    other => other,
+                })?;
+                let from = if sensor {
+                    CameraFrom::Sensor(db.names[index].clone())
+                } else {
+                    CameraFrom::Scene
+                };
+                (
+                    camera::named_sensitivities(&db, index, &self.grid, true),
+                    from,
+                )
+            }
+            FixedCamera::Pca(b) => (
+                CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities(b, &self.grid),
+                CameraFrom::Scene,
+            ),
+        };
         Ok(())
     }
 
