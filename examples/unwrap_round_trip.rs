@@ -8,7 +8,10 @@
 //! visible pixels (the run's size; a pixel is visible when every texel under it was kept). The
 //! last column decomposes the true albedo as an 8-bit camera at the photo's exposure records it,
 //! unlit and not unwrapped: what 8 bits alone keep of the blood; the one after it, the true albedo
-//! on the unwrap's kept texels only: what the smaller mask alone costs.
+//! on the unwrap's kept texels only: what the smaller mask alone costs. A second table says
+//! what the blood stands out against (`two_channel`): how much of the face has a blue channel
+//! the photo can record, the unwrap's colour error, and the blood's share of the one log-colour
+//! combination melanin leaves alone against the unwrap's error in it.
 //!
 //!     cargo run --release --example unwrap_round_trip -- RUN [EXPOSURE_ROUNDS] [SH_PRESET] [FIT] [SEED] [EDGE_PX]
 //!
@@ -65,6 +68,69 @@ fn within(a: &mut Agreement, pred: &[f32], truth: &[f32], inside: &[usize]) {
     }
 }
 
+/// Box-average of channel `c` of an N² linear RGB map (interleaved) to s².
+fn down_rgb(rgb: &[f64], c: usize, s: usize) -> Vec<f32> {
+    let one: Vec<f32> = (0..N * N).map(|k| rgb[k * 3 + c] as f32).collect();
+    down(&one, s)
+}
+
+/// What the blood has to stand out against on `inside` (run-size pixels), with the true and
+/// the unwrapped albedo box-averaged there: the share of pixels whose true blue a photo at
+/// `exposure` records below half an 8-bit code (where the colour has two usable channels, R
+/// and G); the unwrap's RMS log-colour error in R and G; and, in the one combination of log R
+/// and log G that melanin does not move (c = log G − (a_G / a_R) log R, a the slopes of a
+/// least-squares fit of the true log colour on the true fmel and fblood), the std of the blood's
+/// own term (b_G − (a_G / a_R) b_R) · fblood against the std of the unwrap's error in c.
+fn two_channel(
+    (t, u): (&[f64], &[f64]),
+    (fm, fb): (&[f32], &[f32]),
+    inside: &[usize],
+    s: usize,
+    exposure: f64,
+) -> [f64; 5] {
+    let (t, u): (Vec<Vec<f32>>, Vec<Vec<f32>>) = (
+        (0..3).map(|c| down_rgb(t, c, s)).collect(),
+        (0..3).map(|c| down_rgb(u, c, s)).collect(),
+    );
+    let half_code = srgb_to_linear(0.5 / 255.0) / exposure;
+    let n = inside.len().max(1) as f64;
+    let blue = inside
+        .iter()
+        .filter(|&&k| (t[2][k] as f64) < half_code)
+        .count() as f64
+        / n;
+    let ln = |v: f32| (v as f64).max(1e-9).ln();
+    let std = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+    };
+    let rms = |c: usize| {
+        let e: Vec<f64> = inside.iter().map(|&k| ln(u[c][k]) - ln(t[c][k])).collect();
+        std(&e)
+    };
+    // Slopes of log R and log G on (1, fmel, fblood).
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut aty = nalgebra::Matrix3x2::<f64>::zeros();
+    for &k in inside {
+        let x = nalgebra::Vector3::new(1.0, fm[k] as f64, fb[k] as f64);
+        ata += x * x.transpose();
+        for (c, ch) in t.iter().take(2).enumerate() {
+            aty.column_mut(c).axpy(ln(ch[k]), &x, 1.0);
+        }
+    }
+    let Some(coef) = ata.try_inverse().map(|i| i * aty) else {
+        return [blue, rms(0), rms(1), f64::NAN, f64::NAN];
+    };
+    let k = coef[(1, 1)] / coef[(1, 0)];
+    let blood = coef[(2, 1)] - k * coef[(2, 0)];
+    let fbs: Vec<f64> = inside.iter().map(|&q| blood * fb[q] as f64).collect();
+    let err: Vec<f64> = inside
+        .iter()
+        .map(|&q| (ln(u[1][q]) - k * ln(u[0][q])) - (ln(t[1][q]) - k * ln(t[0][q])))
+        .collect();
+    [blue, rms(0), rms(1), std(&fbs), std(&err)]
+}
+
 /// FIT: how both albedos are decomposed (`colour`, `paper`, `shading` or `WEIGHT[,PRIOR]`).
 fn set_fit(dec: &mut Decomposer, fit: Option<&str>) -> Result<()> {
     match fit {
@@ -85,6 +151,23 @@ fn set_fit(dec: &mut Decomposer, fit: Option<&str>) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The second table: `two_channel` per type.
+fn print_channels(channels: Vec<(u8, [f64; 5])>) {
+    println!(
+        "\n| type | visible pixels whose blue the photo records below half a code | unwrap's log-colour error RMS, R / G | melanin-free log colour: std of the blood's term / of the unwrap's error |\n|---|---|---|---|"
+    );
+    for (t, [blue, er, eg, sig, err]) in channels {
+        println!(
+            "| {t} | {:.0} % | {:.2} % / {:.2} % | {:.2} % / {:.2} % |",
+            blue * 100.0,
+            er * 100.0,
+            eg * 100.0,
+            sig * 100.0,
+            err * 100.0
+        );
+    }
 }
 
 fn main() -> Result<()> {
@@ -111,6 +194,7 @@ fn main() -> Result<()> {
     ];
     let mut quantized = Agreement::default();
     let mut masked = Agreement::default();
+    let mut channels = Vec::new();
     println!(
         "| type | photo exposure | visible pixels | fmel r, true albedo | fmel r, unwrapped | fblood r, true albedo | fblood r, unwrapped | exposure search gain (unwrapped) | fblood r, true albedo in 8 bits | fblood r, true albedo on the kept texels |\n|---|---|---|---|---|---|---|---|---|---|"
     );
@@ -196,6 +280,16 @@ fn main() -> Result<()> {
             within(&mut scores[m][1], pu, t, &inside);
             row.push(format!("{:.3} | {:.3}", a.pearson(), b.pearson()));
         }
+        channels.push((
+            truth.truth.skin_type,
+            two_channel(
+                (&truth.linear_rgb, &u.albedo),
+                (&fm, &fb),
+                &inside,
+                s,
+                exposure,
+            ),
+        ));
         let mut q = Agreement::default();
         within(&mut q, &dq.fblood, &fb, &inside);
         let mut mk = Agreement::default();
@@ -222,5 +316,6 @@ fn main() -> Result<()> {
         quantized.pearson(),
         masked.pearson()
     );
+    print_channels(channels);
     Ok(())
 }

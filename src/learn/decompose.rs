@@ -149,20 +149,22 @@ impl Decomposer {
     /// decoder's scale: 7 decompositions, g within a factor 2^⅛ of the best on that grid).
     /// Among the gains tried whose error is within `EXPOSURE_TIE` of the least, the one with
     /// the smallest camera |b| is kept (b jumps between near-equal fits; the prior's choice),
-    /// and of equal |b| (a scene that fixes the camera) the least error.
-    /// Each try's light and camera search keeps its least-error fit (`[model.search] tie` 0).
+    /// and of equal |b| (a scene that fixes the camera) the least error; where some gains fit
+    /// exactly, the exact one nearest 1 (`pick_gain`), and the search narrows in on it.
     pub fn with_exposure(&self, file: &Path, rgb: &[f32], mask: &[f32]) -> Result<Decomposed> {
         type Try = (f64, f64, f64, Decomposed);
         let mut tried: Vec<Try> = Vec::new();
-        // Every try keeps the light and camera search's least-error fit: with the blood-level
-        // prior's choice among near-ties, the random-gain albedos lost 0.09 of fblood r
-        // (README, "Exposure").
-        let mut plain = self.refine;
-        plain.search.tie = 0.0;
+        // Every try keeps the light and camera search's least-error fit, except that among
+        // exact fits (dark skin, every light alike) the blood-level prior decides: with the
+        // least error there, the unscaled held-out albedos lost 0.19 of fblood r to the search;
+        // with the prior's 20 % share, the sample photo's |b| went to 2.24 (README, "Exposure").
+        let mut tries = self.refine;
+        tries.search.tie = 0.0;
+        tries.search.exact_fit = EXACT_RELATIVE_ERROR;
         let consider = |tried: &mut Vec<Try>, lg: f64| -> Result<()> {
             let g = f64::exp2(lg);
             let scaled: Vec<f32> = rgb.iter().map(|v| v / g as f32).collect();
-            let d = self.linear_with(file, scaled.clone(), mask.to_vec(), plain)?;
+            let d = self.linear_with(file, scaled.clone(), mask.to_vec(), tries)?;
             let e = relative_error(&scaled, &d.recon_hwc, mask);
             let b2: f64 = d.params["camera"]["b"].as_array().map_or(0.0, |b| {
                 b.iter().filter_map(|v| v.as_f64()).map(|v| v * v).sum()
@@ -170,11 +172,8 @@ impl Decomposer {
             tried.push((lg, e, b2, d));
             Ok(())
         };
-        let best_of = |t: &[Try]| {
-            t.iter()
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .map_or(0.0, |c| c.0)
-        };
+        let keys = |t: &[Try]| t.iter().map(|t| (t.0, t.1, t.2)).collect::<Vec<_>>();
+        let best_of = |t: &[Try]| search_centre(&keys(t));
         consider(&mut tried, 0.0)?;
         // Bracket: whole stops outward while the best is the outermost tried (to ×16 either
         // way), then halve around the best.
@@ -194,7 +193,7 @@ impl Decomposer {
             step /= 2.0;
         }
         let least = tried.iter().map(|t| t.1).fold(f64::INFINITY, f64::min);
-        let pick = pick_gain(&tried.iter().map(|t| (t.1, t.2)).collect::<Vec<_>>());
+        let pick = pick_gain(&keys(&tried));
         let record: Vec<serde_json::Value> = tried
             .iter()
             .map(|t| json!({ "log2_gain": t.0, "relative_error": t.1, "camera_b": t.3.params["camera"]["b"] }))
@@ -212,7 +211,8 @@ impl Decomposer {
             "relative_error": best_e,
             "least_relative_error": least,
             "tie": EXPOSURE_TIE,
-            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; of the gains whose relative error is within `tie` of the least, the one with the smallest |b| (then the least error); every try keeps the light and camera search's least-error fit (no blood-level prior, [model.search] tie 0)",
+            "exact_relative_error": EXACT_RELATIVE_ERROR,
+            "note": "the input is gain × the decoded albedo; maps, light and camera are those of input / gain; where some gains fit exactly (relative error at most `exact_relative_error`), the exact one nearest 1; else, of the gains whose relative error is within `tie` of the least, the one with the smallest |b| (then the least error); every try keeps the light and camera search's least-error fit, and among exact fits the one nearest the blood-level prior ([model.search] tie 0, exact_fit = exact_relative_error)",
         });
         Ok(best)
     }
@@ -377,17 +377,43 @@ pub const EXPOSURE_TIE: f64 = 0.05;
 /// How far the exposure search reaches: ×2^±4.
 pub const MAX_EXPOSURE_STOPS: f64 = 4.0;
 
-/// Which of the exposure search's tries `(relative error, |b|²)` to keep: of those within
-/// `EXPOSURE_TIE` of the least error, the smallest |b|, and of equal |b| (a scene that fixes the
-/// camera has b = 0 for every gain) the least error.
-fn pick_gain(tried: &[(f64, f64)]) -> usize {
-    let least = tried.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+/// A relative squared error at or below this (an RMS of 10⁻⁶, the decoder's own f32
+/// rounding) is an exact fit. Where the colour leaves exposure and melanin free (dark skin
+/// whose blue the decoder clips at 0, matched by only two channels), a whole interval of
+/// gains fits exactly, and which of them has the least error is rounding.
+pub const EXACT_RELATIVE_ERROR: f64 = 1e-12;
+
+/// Which of the exposure search's tries `(log2 gain, relative error, |b|²)` to keep. Where
+/// some fit exactly (`EXACT_RELATIVE_ERROR`), the exact one with the gain nearest 1: the
+/// least correction the colour calls for (their b is no evidence either: the search's starts
+/// stay where they began). Else, of those within `EXPOSURE_TIE` of the least error, the
+/// smallest |b|, and of equal |b| (a scene that fixes the camera has b = 0 for every gain)
+/// the least error.
+fn pick_gain(tried: &[(f64, f64, f64)]) -> usize {
+    if let Some(k) = (0..tried.len())
+        .filter(|&k| tried[k].1 <= EXACT_RELATIVE_ERROR)
+        .min_by(|&a, &b| tried[a].0.abs().total_cmp(&tried[b].0.abs()))
+    {
+        return k;
+    }
+    let least = tried.iter().map(|t| t.1).fold(f64::INFINITY, f64::min);
     (0..tried.len())
-        .filter(|&k| tried[k].0 <= least * (1.0 + EXPOSURE_TIE))
+        .filter(|&k| tried[k].1 <= least * (1.0 + EXPOSURE_TIE))
         .min_by(|&a, &b| {
-            (tried[a].1.total_cmp(&tried[b].1)).then(tried[a].0.total_cmp(&tried[b].0))
+            (tried[a].2.total_cmp(&tried[b].2)).then(tried[a].1.total_cmp(&tried[b].1))
         })
         .unwrap_or(0)
+}
+
+/// The gain the exposure search narrows in on: the exact fit `pick_gain` would keep, else the
+/// least error.
+fn search_centre(tried: &[(f64, f64, f64)]) -> f64 {
+    let exact = (0..tried.len())
+        .filter(|&k| tried[k].1 <= EXACT_RELATIVE_ERROR)
+        .min_by(|&a, &b| tried[a].0.abs().total_cmp(&tried[b].0.abs()));
+    exact
+        .or_else(|| (0..tried.len()).min_by(|&a, &b| tried[a].1.total_cmp(&tried[b].1)))
+        .map_or(0.0, |k| tried[k].0)
 }
 
 /// Σ over the mask of |x − r|², over Σ |x|²: x planar [3·n], r interleaved [n·3].
@@ -514,15 +540,28 @@ mod tests {
     use super::*;
 
     /// The exposure search keeps, within the tie, the smallest |b|; of equal |b| the least
-    /// error (a fixed camera: b = 0 everywhere); outside the tie, never.
+    /// error (a fixed camera: b = 0 everywhere); outside the tie, never. Among exact fits, the
+    /// gain nearest 1, whatever their b and rounding.
     #[test]
     fn the_exposure_pick_is_the_smallest_b_then_the_least_error() {
+        let at = |v: &[(f64, f64)]| v.iter().map(|&(e, b)| (0.0, e, b)).collect::<Vec<_>>();
         // Within 5 % of the least (1.0): the second has the smallest |b|.
-        assert_eq!(pick_gain(&[(1.0, 0.5), (1.04, 0.1), (1.2, 0.0)]), 1);
+        assert_eq!(pick_gain(&at(&[(1.0, 0.5), (1.04, 0.1), (1.2, 0.0)])), 1);
         // Equal |b|: the least error, wherever it was tried.
-        assert_eq!(pick_gain(&[(1.03, 0.0), (1.0, 0.0), (1.01, 0.0)]), 1);
+        assert_eq!(pick_gain(&at(&[(1.03, 0.0), (1.0, 0.0), (1.01, 0.0)])), 1);
         assert_eq!(pick_gain(&[]), 0);
-        assert_eq!(pick_gain(&[(f64::INFINITY, 0.0), (2.0, 1.0)]), 1);
+        assert_eq!(pick_gain(&at(&[(f64::INFINITY, 0.0), (2.0, 1.0)])), 1);
+        // Exact fits: the gain nearest 1 (log2 0.25), not the least error nor the smallest b.
+        let exact = [
+            (-1.0, 1e-14, 0.0),
+            (0.25, 3e-13, 2.9),
+            (-0.5, 2e-14, 0.0),
+            (0.0, 1e-6, 0.0),
+        ];
+        assert_eq!(pick_gain(&exact), 1);
+        assert_eq!(search_centre(&exact), 0.25);
+        // Without an exact fit the search narrows in on the least error.
+        assert_eq!(search_centre(&[(0.0, 2e-6, 0.0), (1.0, 1e-6, 3.0)]), 1.0);
     }
 
     #[test]

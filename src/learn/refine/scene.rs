@@ -379,9 +379,14 @@ pub fn refine_scene(
 }
 
 /// Per image, which fit to keep: the least squared error `errs[c][i]` (non-finite: never
-/// better); of the fits within `tie` of it, the one whose mean log blood `log_level[c][i]` is
-/// nearest `prior_ln`. Ties keep the earlier fit.
-fn choose_fits(errs: &[&[f32]], log_level: &[Vec<f64>], tie: f64, prior_ln: f64) -> Vec<usize> {
+/// better); of the fits within `tie` of it, or at most `exact[i]` (empty: none), the one whose
+/// mean log blood `log_level[c][i]` is nearest `prior_ln`. Ties keep the earlier fit.
+fn choose_fits(
+    errs: &[&[f32]],
+    log_level: &[Vec<f64>],
+    (tie, exact): (f64, &[f64]),
+    prior_ln: f64,
+) -> Vec<usize> {
     let n = errs.first().map_or(0, |e| e.len());
     (0..n)
         .map(|i| {
@@ -395,10 +400,12 @@ fn choose_fits(errs: &[&[f32]], log_level: &[Vec<f64>], tie: f64, prior_ln: f64)
             };
             let least = (0..errs.len()).map(e).fold(f64::INFINITY, f64::min);
             let mut best = (0..errs.len()).find(|&c| e(c) == least).unwrap_or(0);
-            if tie > 0.0 && least.is_finite() {
+            let floor = exact.get(i).copied().unwrap_or(0.0);
+            let tied = |c: usize| e(c) <= least * (1.0 + tie) || e(c) <= floor;
+            if (tie > 0.0 || floor > 0.0) && least.is_finite() {
                 let d = |c: usize| (log_level[c][i] - prior_ln).abs();
                 for c in 0..errs.len() {
-                    if e(c) <= least * (1.0 + tie) && d(c) < d(best) {
+                    if tied(c) && d(c) < d(best) {
                         best = c;
                     }
                 }
@@ -430,6 +437,10 @@ pub struct Search {
     /// The prior's blood level (fraction): by default the geometric mean of `simulate`'s base
     /// range, √(0.01 · 0.03).
     pub blood_level: f64,
+    /// Fits whose squared colour error is at most this share of the input's own (masked, Σ
+    /// |rgb|²) are exact, and the blood-level prior decides among them even outside `tie`
+    /// (their differences are rounding). 0: off (the default; the exposure search sets it).
+    pub exact_fit: f64,
 }
 
 impl Default for Search {
@@ -441,6 +452,7 @@ impl Default for Search {
             stride: 4,
             tie: 0.2,
             blood_level: 0.0173,
+            exact_fit: 0.0,
         }
     }
 }
@@ -594,12 +606,24 @@ pub fn search_scene(
         )?);
     }
     let (tie, level) = (search.tie, search.blood_level.max(1e-6));
+    let exact: Vec<f64> = if search.exact_fit > 0.0 {
+        to_vec(
+            (target.clone() * mask.clone())
+                .powi_scalar(2)
+                .sum_dims(&[1, 2, 3]),
+        )
+        .iter()
+        .map(|&v| search.exact_fit * v as f64)
+        .collect()
+    } else {
+        Vec::new()
+    };
     let m = to_vec(mask.clone());
     let pm = m.len() / n;
-    // Each fit's masked mean log blood fraction per image (read only with a tie share).
+    // Each fit's masked mean log blood fraction per image (read only where the prior decides).
     let log_level: Vec<Vec<f64>> = fits
         .iter()
-        .filter(|_| tie > 0.0)
+        .filter(|_| tie > 0.0 || !exact.is_empty())
         .map(|f| {
             let u = to_vec(f.0.u_blood.clone());
             let pu = u.len() / n;
@@ -617,7 +641,7 @@ pub fn search_scene(
         })
         .collect();
     let errs: Vec<&[f32]> = fits.iter().map(|f| f.1.as_slice()).collect();
-    let choice = choose_fits(&errs, &log_level, tie, level.ln());
+    let choice = choose_fits(&errs, &log_level, (tie, &exact), level.ln());
     let all: Vec<DecoderInput> = fits.into_iter().map(|f| f.0).collect();
     Ok(gather(&all, &choice))
 }
@@ -641,11 +665,26 @@ mod tests {
             vec![0.021f64.ln(); 3],
             vec![0.02f64.ln(); 3],
         ];
-        assert_eq!(choose_fits(&errs, &levels, 0.0, prior), vec![0, 2, 0]);
+        assert_eq!(
+            choose_fits(&errs, &levels, (0.0, &[]), prior),
+            vec![0, 2, 0]
+        );
         // Image 0: fit 1 is within 20 % and nearer the prior; image 1: fit 1 is 2.2× the
         // least, outside the share, and fit 2 is the least anyway.
-        assert_eq!(choose_fits(&errs, &levels, 0.2, prior), vec![1, 2, 0]);
+        assert_eq!(
+            choose_fits(&errs, &levels, (0.2, &[]), prior),
+            vec![1, 2, 0]
+        );
         // A share too small for fit 1.
-        assert_eq!(choose_fits(&errs, &levels, 0.05, prior), vec![0, 2, 0]);
+        assert_eq!(
+            choose_fits(&errs, &levels, (0.05, &[]), prior),
+            vec![0, 2, 0]
+        );
+        // Without a share, exact fits (here: errors up to 1.5 on image 0) tie: fit 1 is nearer
+        // the prior; image 1's exact bound admits only fit 2.
+        assert_eq!(
+            choose_fits(&errs, &levels, (0.0, &[1.5, 0.95, 0.0]), prior),
+            vec![1, 2, 0]
+        );
     }
 }
