@@ -390,10 +390,7 @@ pub const EXACT_RELATIVE_ERROR: f64 = 1e-12;
 /// smallest |b|, and of equal |b| (a scene that fixes the camera has b = 0 for every gain)
 /// the least error.
 fn pick_gain(tried: &[(f64, f64, f64)]) -> usize {
-    if let Some(k) = (0..tried.len())
-        .filter(|&k| tried[k].1 <= EXACT_RELATIVE_ERROR)
-        .min_by(|&a, &b| tried[a].0.abs().total_cmp(&tried[b].0.abs()))
-    {
+    if let Some(k) = nearest_exact(tried) {
         return k;
     }
     let least = tried.iter().map(|t| t.1).fold(f64::INFINITY, f64::min);
@@ -405,13 +402,17 @@ fn pick_gain(tried: &[(f64, f64, f64)]) -> usize {
         .unwrap_or(0)
 }
 
+/// Of the tries that fit exactly, the one whose gain is nearest 1.
+fn nearest_exact(tried: &[(f64, f64, f64)]) -> Option<usize> {
+    (0..tried.len())
+        .filter(|&k| tried[k].1 <= EXACT_RELATIVE_ERROR)
+        .min_by(|&a, &b| tried[a].0.abs().total_cmp(&tried[b].0.abs()))
+}
+
 /// The gain the exposure search narrows in on: the exact fit `pick_gain` would keep, else the
 /// least error.
 fn search_centre(tried: &[(f64, f64, f64)]) -> f64 {
-    let exact = (0..tried.len())
-        .filter(|&k| tried[k].1 <= EXACT_RELATIVE_ERROR)
-        .min_by(|&a, &b| tried[a].0.abs().total_cmp(&tried[b].0.abs()));
-    exact
+    nearest_exact(tried)
         .or_else(|| (0..tried.len()).min_by(|&a, &b| tried[a].1.total_cmp(&tried[b].1)))
         .map_or(0.0, |k| tried[k].0)
 }
