@@ -13,6 +13,8 @@
 //! - `inspect`: the physics, one piece at a time, as JSON.
 //! - `learn`: the encoder, its data, training, refinement, evaluation, decompose, export.
 //! - `video`: PPG waveforms, `synthesize` (plan, sources, colour, effects, output), rPPG.
+//! - `dataset`: many videos drawn from distributions (identities, skin types, PPG, scenes),
+//!   in rPPG-Toolbox's UBFC-rPPG layout and our own, sharded and resumable.
 //! - `bench`: every measurement of accuracy against time (may use everything).
 //! - `cli`: parse → call the library → map errors to exit codes.
 
@@ -33,6 +35,7 @@ pub mod spectra;
 
 pub mod bench;
 pub mod cli;
+pub mod dataset;
 pub mod learn;
 pub mod video;
 

@@ -59,6 +59,49 @@ pub fn type_ranges(preset: Preset) -> ([(f64, f64); 6], (f64, f64)) {
         Preset::Paper | Preset::Bioface => (FITZPATRICK_FMEL, FBLOOD_BASE),
     }
 }
+/// Measured skin colour by group (what `layered`'s type ranges are calibrated to; `bench --only
+/// fidelity` checks them): a group's name, the types it holds, L*, a*, b* ranges (Xiao et al. 2017; ISSA
+/// summaries; the table).
+pub struct Measured {
+    pub name: &'static str,
+    pub types: &'static [u8],
+    pub l: (f64, f64),
+    pub a: (f64, f64),
+    pub b: (f64, f64),
+}
+
+/// Light, medium, dark, darkest (a* "about 10–11 in every group": 9–12 accepted).
+pub const MEASURED: [Measured; 4] = [
+    Measured {
+        name: "light",
+        types: &[1, 2],
+        l: (60.0, 65.0),
+        a: (9.0, 12.0),
+        b: (14.0, 15.0),
+    },
+    Measured {
+        name: "medium",
+        types: &[3, 4],
+        l: (53.0, 59.0),
+        a: (9.0, 12.0),
+        b: (16.0, 19.0),
+    },
+    Measured {
+        name: "dark",
+        types: &[5],
+        l: (33.0, 46.0),
+        a: (9.0, 12.0),
+        b: (10.0, 19.0),
+    },
+    Measured {
+        name: "darkest",
+        types: &[6],
+        l: (27.0, 46.0),
+        a: (9.0, 12.0),
+        b: (13.0, 15.0),
+    },
+];
+
 pub const FITZPATRICK_NAMES: [&str; 6] = ["I", "II", "III", "IV", "V", "VI"];
 
 /// The Fitzpatrick group (I–II, III–IV, V–VI) of a type 1..=6.

@@ -19,6 +19,7 @@ const STAGES: &[&[&str]] = &[
     &["inspect"],
     &["learn"],
     &["video"],
+    &["dataset"],
     &["bench"],
     &["cli"],
 ];

@@ -70,6 +70,8 @@ fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f
         path: RenderPath::Auto,
         table_size: 128,
         preset: None,
+        skin_type: None,
+        skin_level: None,
     }
 }
 

@@ -29,47 +29,7 @@ pub use crate::video::pulse::DE_HAAN_SIGNATURE as PBV;
 pub use crate::video::pulse::angle_deg;
 use crate::video::pulse::unit;
 
-/// A measured group: name, the types it holds, L*, a*, b* ranges (Xiao et al. 2017; ISSA
-/// summaries; the table).
-pub struct Measured {
-    pub name: &'static str,
-    pub types: &'static [u8],
-    pub l: (f64, f64),
-    pub a: (f64, f64),
-    pub b: (f64, f64),
-}
-
-/// Light, medium, dark, darkest (a* "about 10–11 in every group": 9–12 accepted).
-pub const MEASURED: [Measured; 4] = [
-    Measured {
-        name: "light",
-        types: &[1, 2],
-        l: (60.0, 65.0),
-        a: (9.0, 12.0),
-        b: (14.0, 15.0),
-    },
-    Measured {
-        name: "medium",
-        types: &[3, 4],
-        l: (53.0, 59.0),
-        a: (9.0, 12.0),
-        b: (16.0, 19.0),
-    },
-    Measured {
-        name: "dark",
-        types: &[5],
-        l: (33.0, 46.0),
-        a: (9.0, 12.0),
-        b: (10.0, 19.0),
-    },
-    Measured {
-        name: "darkest",
-        types: &[6],
-        l: (27.0, 46.0),
-        a: (9.0, 12.0),
-        b: (13.0, 15.0),
-    },
-];
+pub use crate::simulate::{MEASURED, Measured};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TypeRow {

@@ -285,6 +285,8 @@ pub fn pulse_round_trip(
         path: RenderPath::Auto,
         table_size: 128,
         preset: None,
+        skin_type: None,
+        skin_level: None,
     };
     // The preset's default depth (the truth's manifest names the preset).
     let depth = Modulation::DefaultDepth;

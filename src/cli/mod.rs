@@ -53,6 +53,8 @@ pub enum Command {
     Export(ExportArgs),
     /// A face video whose skin pulses with a PPG waveform (or a manifest of them).
     Synthesize(SynthesizeArgs),
+    /// Many videos drawn from a config's distributions, in the UBFC-rPPG layout and our own.
+    Dataset(DatasetArgs),
     /// Recover the pulse from a video (frames folder or .npy): HR, and metrics against a ground truth (JSON).
     Pulse(PulseArgs),
     /// Measure accuracy against time for the decoder's knobs.
@@ -292,12 +294,41 @@ pub struct SynthesizeArgs {
     pub path: crate::video::synthesize::plan::RenderPath,
     #[arg(long, default_value_t = 128)]
     pub table_size: usize,
+    /// Re-tone the face to a Fitzpatrick type (I–VI): its melanin level moved into the type's
+    /// range (its pattern kept, blood untouched; README, "Datasets").
+    #[arg(long)]
+    pub skin_type: Option<String>,
+    /// Where in the type's melanin range the face lands, 0–1 (default 0.5).
+    #[arg(long, requires = "skin_type")]
+    pub skin_level: Option<f64>,
     /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
     #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo", "photo"])]
     pub manifest: Option<PathBuf>,
     /// With --manifest: run jobs whose index % N == I.
     #[arg(long, requires = "manifest")]
     pub shard: Option<String>,
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Examples:\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480 --shard 0/4   # one of 4 workers"
+)]
+pub struct DatasetArgs {
+    /// The dataset's config (configs/dataset.toml: identities, skin types, PPG, scene draws, layouts).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Output folder (dataset.csv, dataset.json, ubfc/subjectN/, videos/subjectN/).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Make only the videos with index % N == I (`I/N`); shards into one folder make one dataset.
+    #[arg(long, default_value = "0/1")]
+    pub shard: String,
+    /// A trained run, to decompose `identities.photos`.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Remake this shard's videos (and accept a folder another config made).
     #[arg(long)]
     pub force: bool,
 }
@@ -384,6 +415,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Decompose(a) => decompose(a, backend),
         Command::Export(a) => export(a, backend),
         Command::Synthesize(a) => synthesize(a, backend),
+        Command::Dataset(a) => dataset(a, backend),
         Command::Pulse(a) => pulse(a),
         Command::Bench(a) => bench(a, backend),
         Command::Unwrap(a) => unwrap(a),
@@ -546,6 +578,12 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         path: a.path,
         table_size: a.table_size,
         preset: a.preset,
+        skin_type: a
+            .skin_type
+            .as_deref()
+            .map(|t| crate::video::synthesize::retone::parse_skin_type(t, "--skin-type"))
+            .transpose()?,
+        skin_level: a.skin_level,
     }])
 }
 
@@ -556,6 +594,19 @@ fn synthesize(a: SynthesizeArgs, backend: Backend) -> Result<()> {
         print_json(&to_json(&r)?)?;
     }
     Ok(())
+}
+
+fn dataset(a: DatasetArgs, backend: Backend) -> Result<()> {
+    let opts = crate::dataset::Options {
+        config: a.config,
+        out: a.out,
+        shard: parse_shard(&a.shard)?,
+        force: a.force,
+        checkpoint: a.checkpoint,
+        backend,
+        progress: is_tty(),
+    };
+    print_json(&to_json(&crate::dataset::run(&opts)?)?)
 }
 
 fn pulse(a: PulseArgs) -> Result<()> {

@@ -74,7 +74,7 @@ impl Default for ShSpec {
 
 /// A white SH light: ambient `a` (shading a where only the constant term acts) plus a
 /// directional part of strength `d` toward unit direction `dir`.
-fn white(a: f64, d: f64, dir: [f64; 3]) -> Coefficients {
+pub fn white(a: f64, d: f64, dir: [f64; 3]) -> Coefficients {
     let k = deca_constants();
     let mut c = [[0.0; 3]; 9];
     let v = [

@@ -21,6 +21,7 @@ pub mod maps;
 pub mod output;
 pub mod photo;
 pub mod plan;
+pub mod retone;
 pub mod sources;
 
 use serde_json::json;
@@ -139,52 +140,113 @@ fn checkpoint_preset(run: &std::path::Path) -> Result<crate::physics::skin::Pres
         .preset)
 }
 
-/// Make one video.
-pub fn synthesize(
-    job: &Job,
-    force: bool,
-    backend: crate::backend::Backend,
-    progress: bool,
-) -> Result<Report> {
-    let started = std::time::Instant::now();
+/// A job made ready to render: its scene (the photo's light in `[render]`), source (re-toned
+/// when the job asks), the PPG at the video rate and what describes it, frames and seed.
+pub struct Prepared {
+    pub scene: Scene,
+    pub source: Source,
+    pub start: Option<photo::PhotoStart>,
+    /// The head pose the render starts at (a photo's own).
+    pub start_pose: Option<crate::render::pose::Pose>,
+    pub ppg: Vec<f64>,
+    pub ppg_describe: serde_json::Value,
+    pub frames: usize,
+    pub seed: u64,
+    pub retoned: Option<retone::Retoned>,
+}
+
+/// Read and check everything a job needs before any output is written.
+pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> {
     let mut scene = match &job.scene {
         Some(p) => Scene::load(p)?,
         None => Scene::default(),
     };
     check_job(job)?;
     scene.spectral.preset = job_preset(job, &scene)?;
-    let (source, start) = job_source(job, &scene, backend)?;
+    let (mut source, start) = job_source(job, &scene, backend)?;
     if let Some(s) = &start {
         // A photo's video is a rendered face, lit as the photo was.
         let mut spec = scene.render.take().unwrap_or_default();
         spec.sh = crate::render::sh::ShSpec::Coefficients(s.sh.to_vec());
         scene.render = Some(spec);
     }
+    let retoned = match job.skin_type {
+        Some(t) => Some(retone::retone(
+            &mut source.fmel,
+            &source.mask,
+            scene.spectral.preset,
+            t,
+            job.skin_level.unwrap_or(0.5),
+        )?),
+        None => None,
+    };
     let frames = (job.seconds * job.fps).round() as usize;
     if frames < 2 {
         return Err(Error::invalid("--seconds", "at least 2 frames"));
     }
-    let seed = job.seed.unwrap_or(0);
     let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
-    let p = ppg.at_rate(job.fps, frames)?;
-    let scale = blood_scale(&p, job.fps, job.modulation.resolve(scene.spectral.preset))?;
-    let beat = typical_beat(&p, job.fps);
-    let spectral = Spectral::new(&source, scene.spectral.preset)?;
+    Ok(Prepared {
+        ppg: ppg.at_rate(job.fps, frames)?,
+        ppg_describe: ppg.describe(),
+        scene,
+        source,
+        start_pose: start.as_ref().map(|s| s.pose),
+        start,
+        frames,
+        seed: job.seed.unwrap_or(0),
+        retoned,
+    })
+}
+
+/// What `render` made besides its files.
+pub struct Rendered {
+    pub frames: usize,
+    pub size: usize,
+    pub path: &'static str,
+    pub table_max_abs_err: Option<f64>,
+    /// The frames as 8-bit sRGB, [T·H·W·3] (with `keep_rgb8`).
+    pub rgb8: Vec<u8>,
+    /// The per-frame blood scale.
+    pub scale: Vec<f64>,
+    /// meta.json's contents.
+    pub meta: serde_json::Value,
+}
+
+/// Render a prepared job into the folder `root` (frames/, masks/, ppg.csv, mask.png,
+/// meta.json, and what the job adds); with `keep_rgb8`, also hand back the 8-bit frames.
+pub fn render(
+    job: &Job,
+    prep: &Prepared,
+    root: &std::path::Path,
+    keep_rgb8: bool,
+    bar: &indicatif::ProgressBar,
+) -> Result<Rendered> {
+    let (scene, source, start, p, frames, seed) = (
+        &prep.scene,
+        &prep.source,
+        &prep.start,
+        &prep.ppg,
+        prep.frames,
+        prep.seed,
+    );
+    let scale = blood_scale(p, job.fps, job.modulation.resolve(scene.spectral.preset))?;
+    let beat = typical_beat(p, job.fps);
+    let spectral = Spectral::new(source, scene.spectral.preset)?;
     let use_table = job.path != RenderPath::Full;
     let table = if use_table {
-        let (m, b) = map_ranges(&source, &scale);
+        let (m, b) = map_ranges(source, &scale);
         Some(RgbTable::build(&spectral, job.table_size, m, b)?)
     } else {
         None
     };
     let table_err = table
         .as_ref()
-        .map(|t| table_spot_check(t, &spectral, &source, scale[0]));
-    let mut plan = Plan::new(&source, &scale, job.fps, &scene.video, seed);
+        .map(|t| table_spot_check(t, &spectral, source, scale[0]));
+    let mut plan = Plan::new(source, &scale, job.fps, &scene.video, seed);
     if let Some(spec) = &scene.render {
         let mut face = face::FacePlan::new(spec, frames, seed)?;
-        if let Some(s) = &start {
-            face.start_at(&s.pose);
+        if let Some(pose) = &prep.start_pose {
+            face.start_at(pose);
         }
         plan.face = Some(face);
     }
@@ -197,46 +259,47 @@ pub fn synthesize(
         None => plan.expose(&spectral_rgb),
     }
 
-    let staged = StagedDir::new(&job.out, force)?;
-    let root = staged.path().to_path_buf();
     let frames_dir = root.join("frames");
     if !job.no_png {
         std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
     }
-    let bar = crate::progress::bar(frames as u64, "synthesize", progress);
     let n = plan.side();
-    let (values, every_frame_skin) = match &table_rgb {
-        Some(l) => write_frames(&plan, *l, frames, job, &frames_dir, &bar)?,
-        None => write_frames(&plan, &spectral_rgb, frames, job, &frames_dir, &bar)?,
+    let outputs = output::FrameOutputs {
+        bits: job.bits,
+        png: !job.no_png,
+        npy: job.npy,
+        rgb8: keep_rgb8,
     };
-    bar.finish_and_clear();
+    let kept = match &table_rgb {
+        Some(l) => write_frames(&plan, *l, frames, outputs, &frames_dir, bar)?,
+        None => write_frames(&plan, &spectral_rgb, frames, outputs, &frames_dir, bar)?,
+    };
     if job.npy {
-        write_npy(&root, values, frames, n)?;
+        write_npy(root, kept.values, frames, n)?;
     }
     if job.encode {
         crate::video::ffmpeg::encode(&frames_dir, job.fps, &root.join("video.mkv"))?;
     }
-    write_ppg_csv(&root, job.fps, &p, &scale)?;
-    if let (Some(s), Some(photo), Some(landmarks)) = (&start, &job.photo, &job.landmarks) {
+    write_ppg_csv(root, job.fps, p, &scale)?;
+    if let (Some(s), Some(photo), Some(landmarks)) = (start, &job.photo, &job.landmarks) {
         photo::write(&root.join("photo"), s, photo, landmarks)?;
     }
-    match (&plan.face, every_frame_skin) {
+    match (&plan.face, &kept.every_frame_skin) {
         (Some(face), Some(skin)) => {
-            write_mask(&root, &skin, n)?;
+            write_mask(root, skin, n)?;
             crate::io::write_atomic(&root.join("poses.csv"), face.poses_csv(job.fps).as_bytes())?;
         }
-        _ => write_mask(&root, &video_mask(&source, &scene.video), n)?,
+        _ => write_mask(root, &video_mask(source, &scene.video), n)?,
     }
     let path_name = if use_table { "table" } else { "full" };
-    write_json(
-        &root.join("meta.json"),
-        &json!({
+    let meta = json!({
             "command": "synthesize",
             "job": job,
             "scene": scene,
             "seed": seed,
             "source": source.describe,
-            "ppg": ppg.describe(),
+            "skin_type_edit": prep.retoned,
+            "ppg": prep.ppg_describe,
             "frames": frames, "fps": job.fps, "size": n,
             "modulation": job.modulation.resolve(scene.spectral.preset), "preset": scene.spectral.preset,
             "blood_scale": { "min": scale.iter().copied().fold(f64::MAX, f64::min), "max": scale.iter().copied().fold(f64::MIN, f64::max),
@@ -254,16 +317,40 @@ pub fn synthesize(
                          "video.npy": if job.npy { "float32 [T, H, W, 3], the frames' values in [0, 1]" } else { "not written (--npy)" } },
             "render_camera": plan.face.as_ref().map(|f| serde_json::to_value(f.camera).unwrap_or_default()),
             "versions": crate::io::versions(),
-        }),
-    )?;
+    });
+    write_json(&root.join("meta.json"), &meta)?;
+    Ok(Rendered {
+        frames,
+        size: n,
+        path: path_name,
+        table_max_abs_err: table_err,
+        rgb8: kept.rgb8,
+        scale,
+        meta,
+    })
+}
+
+/// Make one video.
+pub fn synthesize(
+    job: &Job,
+    force: bool,
+    backend: crate::backend::Backend,
+    progress: bool,
+) -> Result<Report> {
+    let started = std::time::Instant::now();
+    let prep = prepare(job, backend)?;
+    let staged = StagedDir::new(&job.out, force)?;
+    let bar = crate::progress::bar(prep.frames as u64, "synthesize", progress);
+    let r = render(job, &prep, staged.path(), false, &bar)?;
+    bar.finish_and_clear();
     let out = staged.finish()?;
     Ok(Report {
         out,
-        frames,
-        size: n,
+        frames: r.frames,
+        size: r.size,
         seconds_taken: started.elapsed().as_secs_f64(),
-        path: path_name,
-        table_max_abs_err: table_err,
+        path: r.path,
+        table_max_abs_err: r.table_max_abs_err,
     })
 }
 

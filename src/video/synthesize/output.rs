@@ -27,7 +27,7 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
             .ok_or_else(|| Error::Internal("frame buffer".into()))?
             .into()
     } else {
-        let data: Vec<u8> = frame.iter().map(|v| (v * 255.0).round() as u8).collect();
+        let data = to_rgb8(frame);
         image::RgbImage::from_raw(size as u32, size as u32, data)
             .ok_or_else(|| Error::Internal("frame buffer".into()))?
             .into()
@@ -35,9 +35,36 @@ fn encode_frame(frame: &[f32], size: usize, bits: u8) -> Result<Vec<u8>> {
     crate::io::png_bytes(img)
 }
 
-/// What a render thread keeps: (index, values) for `video.npy`, and the AND of its frames'
-/// skin masks (rendered faces only).
-type Kept = (Vec<(usize, Vec<f32>)>, Option<Vec<bool>>);
+/// Which outputs `write_frames` makes of each frame.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameOutputs {
+    /// PNG bit depth (8 or 16).
+    pub bits: u8,
+    /// Write frame PNGs (and a rendered face's mask PNGs).
+    pub png: bool,
+    /// Keep the float values for `video.npy`.
+    pub npy: bool,
+    /// Keep the 8-bit sRGB values (as the 8-bit PNGs hold them), for a video file.
+    pub rgb8: bool,
+}
+
+/// What `write_frames` hands back, in frame order.
+pub struct Kept {
+    /// [T·H·W·3] float values (with `npy`; empty otherwise).
+    pub values: Vec<f32>,
+    /// [T·H·W·3] 8-bit values (with `rgb8`; empty otherwise).
+    pub rgb8: Vec<u8>,
+    /// The pixels that are skin in every frame (rendered faces only).
+    pub every_frame_skin: Option<Vec<bool>>,
+}
+
+/// A frame's 8-bit values, as `encode_frame` writes an 8-bit PNG.
+pub fn to_rgb8(frame: &[f32]) -> Vec<u8> {
+    frame.iter().map(|v| (v * 255.0).round() as u8).collect()
+}
+
+/// What one render thread keeps: (index, values, 8-bit values) and the AND of its masks.
+type ThreadKept = (Vec<(usize, Vec<f32>, Vec<u8>)>, Option<Vec<bool>>);
 
 /// Pixels in `m` and in `acc` (all of `m` when there is no `acc` yet).
 fn and_masks(acc: Option<Vec<bool>>, m: Vec<bool>) -> Vec<bool> {
@@ -52,20 +79,19 @@ pub fn masks_dir(frames_dir: &Path) -> PathBuf {
     frames_dir.with_file_name("masks")
 }
 
-/// Render the `frames` frames of `plan` on up to 8 threads; unless `job.no_png`, into `frames_dir`
-/// (frame_NNNNN.png, `job.bits` deep; a rendered face's masks into `masks/mask_NNNNN.png`);
-/// with `job.npy`, also
-/// return their values in order, [T·H·W·3]; and the pixels that are skin in every frame
+/// Render the `frames` frames of `plan` on up to 8 threads; with `out.png`, into `frames_dir`
+/// (frame_NNNNN.png, `out.bits` deep; a rendered face's masks into `masks/mask_NNNNN.png`);
+/// keep the values `out` asks for, in order, and the pixels that are skin in every frame
 /// (rendered faces only).
 pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
     plan: &Plan,
     lookup: &L,
     frames: usize,
-    job: &crate::video::synthesize::plan::Job,
+    out: FrameOutputs,
     frames_dir: &Path,
     bar: &indicatif::ProgressBar,
-) -> Result<(Vec<f32>, Option<Vec<bool>>)> {
-    let (bits, keep, png) = (job.bits, job.npy, !job.no_png);
+) -> Result<Kept> {
+    let (bits, png) = (out.bits, out.png);
     let n = plan.side();
     let masks = masks_dir(frames_dir);
     if plan.face.is_some() && png {
@@ -76,16 +102,12 @@ pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
         .map(|v| v.get())
         .unwrap_or(1)
         .clamp(1, 8);
-    let mut values: Vec<f32> = if keep {
-        vec![0f32; frames * n * n * 3]
-    } else {
-        Vec::new()
-    };
-    let chunks: Vec<Result<Kept>> = std::thread::scope(|scope| {
+    let px = n * n * 3;
+    let chunks: Vec<Result<ThreadKept>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|w| {
-                scope.spawn(move || -> Result<Kept> {
-                    let (mut kept, mut every): Kept = (Vec::new(), None);
+                scope.spawn(move || -> Result<ThreadKept> {
+                    let (mut kept, mut every): ThreadKept = (Vec::new(), None);
                     for k in (w..frames).step_by(threads) {
                         let (f, mask) = plan.frame(k, lookup);
                         if png {
@@ -101,8 +123,10 @@ pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
                             }
                             every = Some(and_masks(every, m));
                         }
-                        if keep {
-                            kept.push((k, f));
+                        if out.npy || out.rgb8 {
+                            let b = if out.rgb8 { to_rgb8(&f) } else { Vec::new() };
+                            let f = if out.npy { f } else { Vec::new() };
+                            kept.push((k, f, b));
                         }
                         bar.inc(1);
                     }
@@ -118,17 +142,34 @@ pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
             })
             .collect()
     });
-    let mut every: Option<Vec<bool>> = None;
+    let mut result = Kept {
+        values: if out.npy {
+            vec![0f32; frames * px]
+        } else {
+            Vec::new()
+        },
+        rgb8: if out.rgb8 {
+            vec![0u8; frames * px]
+        } else {
+            Vec::new()
+        },
+        every_frame_skin: None,
+    };
     for c in chunks {
         let (kept, mask) = c?;
-        for (k, f) in kept {
-            values[k * n * n * 3..(k + 1) * n * n * 3].copy_from_slice(&f);
+        for (k, f, b) in kept {
+            if out.npy {
+                result.values[k * px..(k + 1) * px].copy_from_slice(&f);
+            }
+            if out.rgb8 {
+                result.rgb8[k * px..(k + 1) * px].copy_from_slice(&b);
+            }
         }
         if let Some(m) = mask {
-            every = Some(and_masks(every, m));
+            result.every_frame_skin = Some(and_masks(result.every_frame_skin, m));
         }
     }
-    Ok((values, every))
+    Ok(result)
 }
 
 /// `video.npy`: float32 [T, H, W, 3], the frames' values.

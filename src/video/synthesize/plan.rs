@@ -223,6 +223,13 @@ pub struct Job {
     /// Skin model (default: a simulated truth's, else the scene's).
     #[serde(default)]
     pub preset: Option<Preset>,
+    /// Re-tone the face to this Fitzpatrick type 1..=6 (`retone`): its melanin level moved
+    /// into the type's range, its pattern kept, its blood untouched.
+    #[serde(default)]
+    pub skin_type: Option<u8>,
+    /// Where in the type's melanin range the level lands, 0..=1 (default 0.5, the middle).
+    #[serde(default)]
+    pub skin_level: Option<f64>,
 }
 
 fn default_fps() -> f64 {

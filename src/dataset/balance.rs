@@ -1,0 +1,131 @@
+//! How a dataset's skin tones land: each albedo's mean CIELAB as `bench --only fidelity`
+//! measures it (its reflectance under D65, the PCA-mean camera, white = a perfect diffuse
+//! reflector), and per Fitzpatrick group whether the mean lies in measured skin's ranges
+//! (`simulate::MEASURED`).
+
+use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
+use crate::physics::image::render_pixel;
+use crate::physics::light::{Illuminant, LightBasis};
+use crate::physics::skin::{Preset, SkinModel};
+use crate::simulate::{FITZPATRICK_NAMES, MEASURED, render_step};
+use crate::spectra::{CameraDatabase, Grid};
+
+/// What is fixed for measuring albedos' Lab under one skin model.
+pub struct LabMeter {
+    skin: SkinModel,
+    e: Vec<f64>,
+    s: Rgb<Vec<f64>>,
+    t: [[f64; 3]; 3],
+    white: [f64; 3],
+}
+
+impl LabMeter {
+    pub fn new(preset: Preset) -> Result<Self> {
+        let grid = Grid::new(render_step(crate::scene::Spectral::default().step_nm))?;
+        let skin = SkinModel::new(preset, &grid)?;
+        let (w, cct) = Illuminant::parse("d65")?.one_hot();
+        let e = LightBasis::new(&grid)?.mixture(&w, cct);
+        let db = CameraDatabase::load()?;
+        let s = CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities([0.0, 0.0], &grid);
+        let t = camera::t_matrix(&s, &camera::cmf_on_grid(&grid)?)?;
+        let white = render_pixel(&vec![1.0; grid.len()], &e, &s, &t).linear_srgb;
+        Ok(Self {
+            skin,
+            e,
+            s,
+            t,
+            white,
+        })
+    }
+
+    /// The mean CIELAB over every `stride`-th skin texel of the maps.
+    pub fn mean_lab(&self, fmel: &[f64], fblood: &[f64], mask: &[bool], stride: usize) -> [f64; 3] {
+        let (mut acc, mut n) = ([0.0; 3], 0usize);
+        for k in (0..fmel.len()).filter(|&k| mask[k]).step_by(stride.max(1)) {
+            let p = render_pixel(
+                &self.skin.reflectance(fmel[k], fblood[k]),
+                &self.e,
+                &self.s,
+                &self.t,
+            );
+            let c: [f64; 3] = std::array::from_fn(|i| (p.linear_srgb[i] / self.white[i]).max(0.0));
+            let l: Lab<D65, f64> = LinSrgb::new(c[0], c[1], c[2]).into_color();
+            acc[0] += l.l;
+            acc[1] += l.a;
+            acc[2] += l.b;
+            n += 1;
+        }
+        acc.map(|v| v / n.max(1) as f64)
+    }
+}
+
+/// Per type: how many videos and their albedos' mean Lab.
+#[derive(Debug, Clone, Serialize)]
+pub struct TypeBalance {
+    pub skin_type: String,
+    pub videos: usize,
+    pub lab: [f64; 3],
+}
+
+/// Per measured group: the types' mean Lab and whether L*, a*, b* lie in the measured ranges.
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupBalance {
+    pub group: &'static str,
+    pub lab: [f64; 3],
+    pub within: [bool; 3],
+}
+
+/// Tally (skin type, Lab) pairs per type and per measured group.
+pub fn tally(items: &[(u8, [f64; 3])]) -> (Vec<TypeBalance>, Vec<GroupBalance>) {
+    let types: Vec<TypeBalance> = (1..=6u8)
+        .filter_map(|t| {
+            let sel: Vec<&[f64; 3]> = items
+                .iter()
+                .filter(|(s, _)| *s == t)
+                .map(|(_, l)| l)
+                .collect();
+            (!sel.is_empty()).then(|| TypeBalance {
+                skin_type: FITZPATRICK_NAMES[t as usize - 1].into(),
+                videos: sel.len(),
+                lab: std::array::from_fn(|c| {
+                    sel.iter().map(|l| l[c]).sum::<f64>() / sel.len() as f64
+                }),
+            })
+        })
+        .collect();
+    let groups = MEASURED
+        .iter()
+        .filter_map(|g| {
+            // The group's mean over its types' means (as the fidelity bench averages).
+            let sel: Vec<&TypeBalance> = types
+                .iter()
+                .filter(|r| {
+                    g.types
+                        .iter()
+                        .any(|&t| FITZPATRICK_NAMES[t as usize - 1] == r.skin_type)
+                })
+                .collect();
+            if sel.is_empty() {
+                return None;
+            }
+            let lab: [f64; 3] = std::array::from_fn(|c| {
+                sel.iter().map(|r| r.lab[c]).sum::<f64>() / sel.len() as f64
+            });
+            let inside = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
+            Some(GroupBalance {
+                group: g.name,
+                lab,
+                within: [
+                    inside(lab[0], g.l),
+                    inside(lab[1], g.a),
+                    inside(lab[2], g.b),
+                ],
+            })
+        })
+        .collect();
+    (types, groups)
+}
