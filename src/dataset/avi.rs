@@ -20,7 +20,7 @@ fn le32(v: u32) -> [u8; 4] {
 /// at `fps`.
 pub fn avi_bytes(rgb: &[u8], width: usize, height: usize, fps: f64) -> Result<Vec<u8>> {
     let frame_rgb = width * height * 3;
-    if frame_rgb == 0 || rgb.len() % frame_rgb != 0 {
+    if frame_rgb == 0 || !rgb.len().is_multiple_of(frame_rgb) {
         return Err(Error::Internal(format!(
             "AVI frames: {} bytes is not a whole number of {width}×{height} RGB frames",
             rgb.len()

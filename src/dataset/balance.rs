@@ -129,3 +129,62 @@ pub fn tally(items: &[(u8, [f64; 3])]) -> (Vec<TypeBalance>, Vec<GroupBalance>) 
         .collect();
     (types, groups)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::video::synthesize::retone::{masked_pearson, retone};
+
+    #[test]
+    fn a_type_i_face_re_toned_to_vi_lands_in_vi_and_keeps_its_pattern() {
+        let scene = crate::scene::Scene {
+            spectral: crate::scene::Spectral {
+                preset: Preset::Layered,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let sim = crate::simulate::Simulator::new(64, &scene)
+            .unwrap()
+            .with_layout(crate::simulate::Layout::Mesh)
+            .unwrap();
+        let meter = LabMeter::new(Preset::Layered).unwrap();
+        let darkest = MEASURED.iter().find(|g| g.types == [6]).unwrap();
+        // Samples 0 and 6 are type I.
+        for index in [0, 6] {
+            let s = sim.sample(3, index).unwrap();
+            assert_eq!(s.truth.skin_type, 1);
+            let fmel0: Vec<f64> = s.fmel.iter().map(|&v| v as f64).collect();
+            let fblood: Vec<f64> = s.fblood.iter().map(|&v| v as f64).collect();
+            for at in [0.0, 0.5, 1.0] {
+                let mut fmel = fmel0.clone();
+                let rt = retone(&mut fmel, &s.mask, Preset::Layered, 6, at).unwrap();
+                let lab = meter.mean_lab(&fmel, &fblood, &s.mask, 1);
+                // The pattern as re-toning keeps it: the log map (a multiplicative change is a
+                // shift there); only texels clamped at FMEL_MAX (moles) move otherwise.
+                let ln = |v: &[f64]| v.iter().map(|x| x.ln()).collect::<Vec<f64>>();
+                let r = masked_pearson(&ln(&fmel0), &ln(&fmel), &s.mask);
+                let r_lin = masked_pearson(&fmel0, &fmel, &s.mask);
+                assert!(
+                    r >= 0.95 && r_lin >= 0.9,
+                    "sample {index} at {at}: pattern r {r} (linear {r_lin}, {} clamped)",
+                    rt.clamped_share
+                );
+                // L* (the tone) anywhere in VI's melanin range; a* and b* too at its middle
+                // (the measured ranges are of group means: b* spans 13–15 only).
+                let inside = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
+                assert!(
+                    inside(lab[0], darkest.l),
+                    "sample {index} at {at}: Lab {lab:?}"
+                );
+                if at == 0.5 {
+                    assert!(
+                        inside(lab[1], darkest.a) && inside(lab[2], darkest.b),
+                        "sample {index}: Lab {lab:?}"
+                    );
+                }
+                assert!(lab.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+}

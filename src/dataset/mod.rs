@@ -71,9 +71,10 @@ struct Face {
 
 /// The skin model a photo identity's maps are in: its checkpoint's.
 fn photo_preset(c: &DatasetConfig, checkpoint: Option<&Path>) -> Result<Option<Preset>> {
-    if c.identities.photos.is_none() {
+    let Some(dir) = &c.identities.photos else {
         return Ok(None);
-    }
+    };
+    plan::photos(dir)?;
     let run = checkpoint.ok_or_else(|| {
         Error::invalid(
             "--checkpoint",

@@ -3,6 +3,13 @@
 //! point of the target type's range, its spatial pattern (freckles, moles, tone variation) kept
 //! as ratios; the blood map is untouched.
 //!
+//! fmel' = L_T · (fmel / L)^g: g = 1 (a pure scaling, every ratio kept) unless that would take
+//! the skin's 99.5th percentile past the skin model's largest melanin fraction (0.43: the
+//! paper's range, and the table's), in which case g < 1 compresses the pattern in the log
+//! domain just enough (a light face's moles, 7× its level, cannot stay 7× on type VI); the few
+//! texels above the percentile are clamped. The log map is then an affine function of the
+//! original's, so the log pattern's correlation with the original's is 1 but for those texels.
+//!
 //! The ranges are `simulate`'s per-type base melanin ranges for the skin model the maps are in
 //! (`simulate::type_ranges`): for `layered` they were calibrated so each type's mean colour under
 //! D65 lands in measured skin's CIELAB (`bench --only fidelity`: Xiao et al. 2017, light I–II,
@@ -12,8 +19,11 @@ use crate::error::{Error, Result};
 use crate::physics::skin::Preset;
 use crate::simulate::type_ranges;
 
-/// The largest melanin fraction a re-toned map holds (the paper's 43 %, as `simulate` clamps).
+/// The largest melanin fraction a re-toned map holds (within the skin model's 0.43, as
+/// `simulate` clamps).
 pub const FMEL_MAX: f64 = 0.42;
+/// The share of skin texels the pattern's compression leaves above `FMEL_MAX` (clamped).
+pub const CLAMP_QUANTILE: f64 = 0.995;
 /// The smallest (as `simulate` clamps).
 pub const FMEL_MIN: f64 = 0.001;
 
@@ -102,8 +112,10 @@ pub struct Retoned {
     /// The median fmel over the skin before and after.
     pub level_before: f64,
     pub level_after: f64,
-    /// The factor every texel's fmel was multiplied by (before clamping).
+    /// The factor the level was multiplied by, and the exponent g of the pattern (1: every
+    /// ratio kept).
     pub factor: f64,
+    pub exponent: f64,
     /// Share of skin texels clamped at `FMEL_MIN` / `FMEL_MAX`.
     pub clamped_share: f64,
 }
@@ -126,9 +138,28 @@ pub fn retone(
         ));
     }
     let factor = target / before;
+    let mut skin_values: Vec<f64> = fmel
+        .iter()
+        .zip(mask)
+        .filter(|(_, m)| **m)
+        .map(|(v, _)| *v)
+        .collect();
+    skin_values.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        skin_values
+            [((p * (skin_values.len() - 1) as f64).round() as usize).min(skin_values.len() - 1)]
+    };
+    let (hi, lo) = (q(CLAMP_QUANTILE), q(1.0 - CLAMP_QUANTILE));
+    let mut exponent: f64 = 1.0;
+    if target * hi / before > FMEL_MAX && hi > before {
+        exponent = exponent.min((FMEL_MAX / target).ln() / (hi / before).ln());
+    }
+    if target * lo / before < FMEL_MIN && lo < before && lo > 0.0 {
+        exponent = exponent.min((FMEL_MIN / target).ln() / (lo / before).ln());
+    }
     let (mut clamped, mut skin) = (0usize, 0usize);
     for (v, m) in fmel.iter_mut().zip(mask) {
-        let s = *v * factor;
+        let s = target * (v.max(1e-12) / before).powf(exponent);
         let c = s.clamp(FMEL_MIN, FMEL_MAX);
         if *m {
             skin += 1;
@@ -143,6 +174,7 @@ pub fn retone(
         level_before: before,
         level_after: masked_median(fmel, mask),
         factor,
+        exponent,
         clamped_share: clamped as f64 / skin.max(1) as f64,
     })
 }
@@ -193,7 +225,9 @@ mod tests {
                 );
                 assert_eq!(type_of_level(preset, r.level_after), ty);
                 let corr = masked_pearson(&fmel0, &fmel, &mask);
-                assert!(corr > 0.999, "{preset:?} {ty}: r {corr}");
+                assert!(corr > 0.99, "{preset:?} {ty}: r {corr}");
+                assert!(r.exponent > 0.0 && r.exponent <= 1.0);
+                assert!(fmel.iter().all(|v| (FMEL_MIN..=FMEL_MAX).contains(v)));
                 assert!(fmel.iter().all(|v| v.is_finite()));
             }
         }
