@@ -396,3 +396,90 @@ fn synthesize_re_tones_a_face_to_the_type_asked_for() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--skin-type"));
 }
+
+/// A tiny trained run (as `tests/export_decompose.rs` trains), to decompose photos.
+fn tiny_run(dir: &Path) -> PathBuf {
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 11\n[data]\nsize = 16\nsimulate_count = 8\nval_fraction = 0.25\n[model]\nfilters = [4, 8]\nhead_hidden = 8\n[train]\nepochs = 1\nbatch_size = 4\n",
+    )
+    .unwrap();
+    let run = dir.join("run");
+    bin()
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    run
+}
+
+#[test]
+fn photo_identities_are_decomposed_once_and_re_toned_in_their_checkpoints_units() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ckpt = tiny_run(tmp.path());
+    let photos = tmp.path().join("photos");
+    std::fs::create_dir_all(&photos).unwrap();
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/samples");
+    for f in ["astronaut.png", "astronaut_landmarks.csv"] {
+        std::fs::copy(samples.join(f), photos.join(f)).unwrap();
+    }
+    let text = std::fs::read_to_string(config(tmp.path(), 1.0, "")).unwrap();
+    let text = text
+        .replace(
+            "simulated = 4",
+            &format!("simulated = 0\nphotos = \"{}\"", photos.display()),
+        )
+        .replace("per_identity = 3", "per_identity = 2")
+        .replace(
+            "types = [\"I\", \"II\", \"III\", \"IV\", \"V\", \"VI\"]",
+            "types = [\"II\", \"VI\"]",
+        );
+    let cfg = tmp.path().join("photos.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = tmp.path().join("ds");
+    // Without a checkpoint: exit 2 naming it, nothing written.
+    let o = bin()
+        .args([
+            "dataset",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--checkpoint"));
+    assert!(!out.exists());
+    let s = run(&cfg, &out, &["--checkpoint", ckpt.to_str().unwrap()]);
+    assert_eq!(s["made"], 2);
+    let csv = std::fs::read_to_string(out.join("dataset.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .skip(1)
+            .all(|l| l.contains(",photo_astronaut,photo,")),
+        "{csv}"
+    );
+    for (subject, lo, hi) in [("subject1", 0.03, 0.06), ("subject2", 0.28, 0.40)] {
+        // The tiny run is trained with the `paper` preset: its type ranges.
+        let meta: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join("videos").join(subject).join("meta.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(meta["preset"], "paper");
+        let after = meta["skin_type_edit"]["level_after"].as_f64().unwrap();
+        assert!((lo..=hi).contains(&after), "{subject}: {after}");
+        assert_eq!(
+            std::fs::read_dir(out.join("videos").join(subject).join("frames"))
+                .unwrap()
+                .count(),
+            30
+        );
+    }
+}

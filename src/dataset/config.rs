@@ -26,6 +26,9 @@ pub struct DatasetConfig {
     pub size: usize,
     /// `ubfc` (rPPG-Toolbox's UBFC-rPPG layout) and/or `biofacenet` (`synthesize`'s folders).
     pub layouts: Vec<LayoutName>,
+    /// Also write `video.npy` (float32 [T, H, W, 3]) in the `biofacenet` layout.
+    #[serde(default)]
+    pub npy: bool,
     /// The skin model simulated identities are made and rendered with (photos: their
     /// checkpoint's).
     #[serde(default = "default_preset")]
@@ -229,6 +232,12 @@ impl DatasetConfig {
             return Err(Error::invalid(
                 "size",
                 format!("16..=1024 px, got {}", self.size),
+            ));
+        }
+        if self.npy && !self.layouts.contains(&LayoutName::Biofacenet) {
+            return Err(Error::invalid(
+                "npy",
+                "the `biofacenet` layout in `layouts` (video.npy is written there)",
             ));
         }
         if self.layouts.is_empty() {

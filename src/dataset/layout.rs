@@ -114,7 +114,7 @@ pub fn job_of(c: &DatasetConfig, v: &VideoDraw, preset: Preset) -> Job {
         size: None,
         modulation: Modulation::DefaultDepth,
         bits: 8,
-        npy: false,
+        npy: c.npy,
         no_png: !c.layouts.contains(&LayoutName::Biofacenet),
         encode: false,
         path: RenderPath::Auto,

@@ -109,6 +109,24 @@ fn check_encoder(c: &DatasetConfig) -> Result<()> {
     }
 }
 
+/// Whether `out` holds anything a dataset run (this one or a concurrent shard) would not write.
+fn foreign_entries(out: &Path) -> Result<bool> {
+    for e in std::fs::read_dir(out).map_err(|e| Error::io(out, e))? {
+        let name = e.map_err(|e| Error::io(out, e))?.file_name();
+        let name = name.to_string_lossy();
+        let ours = matches!(
+            name.as_ref(),
+            "dataset.json" | "dataset.csv" | "ubfc" | "videos"
+        ) || name == layout::STAGING
+            || name.starts_with(".dataset.json.tmp-")
+            || name.starts_with(".dataset.csv.tmp-");
+        if !ours {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
 /// The dataset folder's record of what made it; an existing one must match unless `force`.
 fn claim_out(c: &DatasetConfig, opts: &Options, videos: usize) -> Result<()> {
     crate::io::create_output_dir(&opts.out, &opts.out)?;
@@ -131,12 +149,7 @@ fn claim_out(c: &DatasetConfig, opts: &Options, videos: usize) -> Result<()> {
                 ),
             ));
         }
-    } else if std::fs::read_dir(&opts.out)
-        .map_err(|e| Error::io(&opts.out, e))?
-        .next()
-        .is_some()
-        && !opts.force
-    {
+    } else if !opts.force && foreign_entries(&opts.out)? {
         return Err(Error::invalid(
             "--out",
             format!(
