@@ -349,7 +349,7 @@ impl Plan {
     /// `dataset.csv`: one row per video.
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "index,subject,identity,source,skin_type,fmel_level,mean_hr_bpm,ppg_source,ppg_offset_s,camera,light,seed,split\n",
+            "index,subject,identity,source,skin_type,fmel_level,mean_hr_bpm,ppg_source,ppg_offset_s,camera,light,seed,split,encoding\n",
         );
         for v in &self.videos {
             let id = &self.identities[v.identity];
@@ -367,7 +367,7 @@ impl Plan {
                 ),
             };
             s.push_str(&format!(
-                "{},{},{},{},{},{:.5},{:.2},{},{},\"{}\",{},{},{}\n",
+                "{},{},{},{},{},{:.5},{:.2},{},{},\"{}\",{},{},{},{}\n",
                 v.index,
                 v.subject,
                 id.name,
@@ -380,7 +380,9 @@ impl Plan {
                 v.camera,
                 v.illuminant,
                 v.seed,
-                id.split
+                id.split,
+                v.crf
+                    .map_or("lossless".to_string(), |c| format!("h264 crf {c}"))
             ));
         }
         s
