@@ -15,6 +15,7 @@
 //! - `video`: PPG waveforms, `synthesize` (plan, sources, colour, effects, output), rPPG.
 //! - `dataset`: many videos drawn from distributions (identities, skin types, PPG, scenes),
 //!   in rPPG-Toolbox's UBFC-rPPG layout and our own, sharded and resumable.
+//! - `rppg`: networks that read pulses (PhysNet) and their loss.
 //! - `bench`: every measurement of accuracy against time (may use everything).
 //! - `cli`: parse → call the library → map errors to exit codes.
 
@@ -37,6 +38,7 @@ pub mod bench;
 pub mod cli;
 pub mod dataset;
 pub mod learn;
+pub mod rppg;
 pub mod video;
 
 pub use error::{Error, Result};

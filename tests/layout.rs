@@ -20,6 +20,7 @@ const STAGES: &[&[&str]] = &[
     &["learn"],
     &["video"],
     &["dataset"],
+    &["rppg"],
     &["bench"],
     &["cli"],
 ];

@@ -12,7 +12,10 @@ use crate::physics::skin::Preset;
 use crate::scene::Scene;
 use crate::video::synthesize::plan::{Job, Manifest, Modulation, parse_shard};
 
+mod dataset;
 mod inspect;
+pub use dataset::{DatasetArgs, RppgCmd};
+use dataset::{dataset, rppg};
 pub use inspect::InspectCmd;
 use inspect::inspect_cmd;
 
@@ -55,6 +58,11 @@ pub enum Command {
     Synthesize(SynthesizeArgs),
     /// Many videos drawn from a config's distributions, in the UBFC-rPPG layout and our own.
     Dataset(DatasetArgs),
+    /// rPPG networks (PhysNet): train on videos, evaluate on unseen ones.
+    Rppg {
+        #[command(subcommand)]
+        what: RppgCmd,
+    },
     /// Recover the pulse from a video (frames folder or .npy): HR, and metrics against a ground truth (JSON).
     Pulse(PulseArgs),
     /// Measure accuracy against time for the decoder's knobs.
@@ -312,28 +320,6 @@ pub struct SynthesizeArgs {
 }
 
 #[derive(Args, Debug)]
-#[command(
-    after_help = "Examples:\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480 --shard 0/4   # one of 4 workers"
-)]
-pub struct DatasetArgs {
-    /// The dataset's config (configs/dataset.toml: identities, skin types, PPG, scene draws, layouts).
-    #[arg(long)]
-    pub config: PathBuf,
-    /// Output folder (dataset.csv, dataset.json, ubfc/subjectN/, videos/subjectN/).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Make only the videos with index % N == I (`I/N`); shards into one folder make one dataset.
-    #[arg(long, default_value = "0/1")]
-    pub shard: String,
-    /// A trained run, to decompose `identities.photos`.
-    #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
-    /// Remake this shard's videos (and accept a folder another config made).
-    #[arg(long)]
-    pub force: bool,
-}
-
-#[derive(Args, Debug)]
 pub struct PulseArgs {
     #[arg(long)]
     pub video: PathBuf,
@@ -416,6 +402,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Export(a) => export(a, backend),
         Command::Synthesize(a) => synthesize(a, backend),
         Command::Dataset(a) => dataset(a, backend),
+        Command::Rppg { what } => rppg(what),
         Command::Pulse(a) => pulse(a),
         Command::Bench(a) => bench(a, backend),
         Command::Unwrap(a) => unwrap(a),
@@ -594,19 +581,6 @@ fn synthesize(a: SynthesizeArgs, backend: Backend) -> Result<()> {
         print_json(&to_json(&r)?)?;
     }
     Ok(())
-}
-
-fn dataset(a: DatasetArgs, backend: Backend) -> Result<()> {
-    let opts = crate::dataset::Options {
-        config: a.config,
-        out: a.out,
-        shard: parse_shard(&a.shard)?,
-        force: a.force,
-        checkpoint: a.checkpoint,
-        backend,
-        progress: is_tty(),
-    };
-    print_json(&to_json(&crate::dataset::run(&opts)?)?)
 }
 
 fn pulse(a: PulseArgs) -> Result<()> {

@@ -1,0 +1,143 @@
+//! `biofacenet dataset` and `biofacenet rppg`: their arguments and what each calls.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand};
+
+use super::{is_tty, print_json, to_json};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::video::synthesize::plan::parse_shard;
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Examples:\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480\n  biofacenet dataset --config configs/dataset.toml --out datasets/seed480 --shard 0/4   # one of 4 workers"
+)]
+pub struct DatasetArgs {
+    /// The dataset's config (configs/dataset.toml: identities, skin types, PPG, scene draws, layouts).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Output folder (dataset.csv, dataset.json, ubfc/subjectN/, videos/subjectN/).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Make only the videos with index % N == I (`I/N`); shards into one folder make one dataset.
+    #[arg(long, default_value = "0/1")]
+    pub shard: String,
+    /// A trained run, to decompose `identities.photos`.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Remake this shard's videos (and accept a folder another config made).
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum RppgCmd {
+    /// Train PhysNet on videos (a dataset's `train` split validates on its `val` split).
+    #[command(
+        after_help = "Example:\n  biofacenet rppg train --data datasets/train60 --out runs/rppg"
+    )]
+    Train {
+        /// Dataset or video folders.
+        #[arg(long, num_args = 1.., required = true)]
+        data: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// The run's TOML (default: the embedded configs/rppg.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Where preprocessed chunks are cached (default: OUT/../rppg_cache).
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// Continue from the last checkpoint.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Score a trained run on videos it never saw: HR per video, metrics overall and per skin group.
+    #[command(
+        after_help = "Example:\n  biofacenet rppg evaluate --checkpoint runs/rppg --data datasets/train60"
+    )]
+    Evaluate {
+        #[arg(long)]
+        checkpoint: PathBuf,
+        #[arg(long, num_args = 1.., required = true)]
+        data: Vec<PathBuf>,
+        /// Which split of a dataset (`test`, `val`, `train`, or `all` videos).
+        #[arg(long, default_value = "test")]
+        split: String,
+        #[arg(long)]
+        cache: Option<PathBuf>,
+    },
+}
+
+pub(super) fn dataset(a: DatasetArgs, backend: Backend) -> Result<()> {
+    let opts = crate::dataset::Options {
+        config: a.config,
+        out: a.out,
+        shard: parse_shard(&a.shard)?,
+        force: a.force,
+        checkpoint: a.checkpoint,
+        backend,
+        progress: is_tty(),
+    };
+    print_json(&to_json(&crate::dataset::run(&opts)?)?)
+}
+
+fn default_cache(out: &Path) -> PathBuf {
+    out.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .join("rppg_cache")
+}
+
+pub(super) fn rppg(what: RppgCmd) -> Result<()> {
+    use crate::rppg::train::{DEFAULT_CONFIG, RppgConfig, TrainOptions};
+    match what {
+        RppgCmd::Train {
+            data,
+            out,
+            config,
+            cache,
+            resume,
+            force,
+        } => {
+            let saved = out.join("config.toml");
+            let config = match (&config, resume && saved.is_file()) {
+                (_, true) => RppgConfig::from_toml(
+                    &std::fs::read_to_string(&saved).map_err(|e| Error::io(&saved, e))?,
+                    &saved,
+                )?,
+                (Some(p), false) => RppgConfig::from_toml(
+                    &std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?,
+                    p,
+                )?,
+                (None, false) => {
+                    RppgConfig::from_toml(DEFAULT_CONFIG, Path::new("configs/rppg.toml"))?
+                }
+            };
+            let opts = TrainOptions {
+                cache: cache.unwrap_or_else(|| default_cache(&out)),
+                data,
+                out,
+                config,
+                resume,
+                force,
+                progress: is_tty(),
+            };
+            print_json(&crate::rppg::train::train(&opts)?)
+        }
+        RppgCmd::Evaluate {
+            checkpoint,
+            data,
+            split,
+            cache,
+        } => {
+            let cache = cache.unwrap_or_else(|| default_cache(&checkpoint));
+            let r = crate::rppg::evaluate::evaluate(&checkpoint, &data, &split, &cache)?;
+            eprint!("{}", crate::rppg::evaluate::markdown(&r));
+            print_json(&to_json(&r)?)
+        }
+    }
+}

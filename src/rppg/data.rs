@@ -1,0 +1,560 @@
+//! Clips for the networks, preprocessed as rPPG-Toolbox does for PhysNet: one face box from the
+//! first frame, enlarged (`box_coef`, the toolbox's `LARGE_BOX_COEF` 1.5), cropped and resized
+//! with an area filter (OpenCV's `INTER_AREA`) to `size`², DiffNormalized frames
+//! ((x[t+1] − x[t]) / (x[t+1] + x[t] + 1e-7), over the video's standard deviation, a zero last
+//! frame) and labels (the PPG's first difference over its standard deviation, a zero last
+//! value), cut into non-overlapping chunks of `chunk` frames (the remainder dropped).
+//!
+//! Videos: our `synthesize` / `dataset` folders (frames/frame_NNNNN.png, ppg.csv, mask.png,
+//! meta.json) and the UBFC-rPPG layout (vid.avi, ground_truth.txt line 1). The face box comes
+//! from `mask.png` where a video has one (the skin's bounding box); otherwise the whole frame
+//! (our UBFC-layout videos are face crops already; a face detector for real videos is to come).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// How videos become clips (user-facing TOML `[data]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PrepConfig {
+    /// Frame side after the resize (the toolbox: 72; the CPU default 36).
+    pub size: usize,
+    /// Frames per chunk (PhysNet: 128).
+    pub chunk: usize,
+    /// The face box's enlargement (1.5: the toolbox's; the seed enlarged 60 % each way).
+    pub box_coef: f64,
+}
+
+impl Default for PrepConfig {
+    fn default() -> Self {
+        Self {
+            size: 36,
+            chunk: 128,
+            box_coef: 1.5,
+        }
+    }
+}
+
+impl PrepConfig {
+    pub fn validate(&self) -> Result<()> {
+        if !(16..=256).contains(&self.size) || !self.size.is_multiple_of(16) {
+            return Err(Error::invalid(
+                "data.size",
+                format!("16..=256 px, a multiple of 16, got {}", self.size),
+            ));
+        }
+        if self.chunk < 8 || !self.chunk.is_multiple_of(4) {
+            return Err(Error::invalid(
+                "data.chunk",
+                format!("≥ 8 frames, a multiple of 4, got {}", self.chunk),
+            ));
+        }
+        if !(self.box_coef.is_finite() && (1.0..=3.0).contains(&self.box_coef)) {
+            return Err(Error::invalid(
+                "data.box_coef",
+                format!("1..=3, got {}", self.box_coef),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The cache folder's name: every setting that changes a chunk.
+    pub fn cache_name(&self) -> String {
+        format!(
+            "size{}_chunk{}_box{}_diffnorm",
+            self.size, self.chunk, self.box_coef
+        )
+    }
+}
+
+/// A video in memory: 8-bit RGB frames [T·H·W·3], its PPG one value per frame, the skin
+/// mask if it has one, and its Fitzpatrick type if its meta.json says.
+pub struct Video {
+    pub name: String,
+    pub width: usize,
+    pub height: usize,
+    pub frames: Vec<u8>,
+    pub ppg: Vec<f64>,
+    pub mask: Option<Vec<bool>>,
+    pub skin_type: Option<u8>,
+    pub fps: f64,
+}
+
+impl Video {
+    pub fn len(&self) -> usize {
+        self.ppg.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ppg.is_empty()
+    }
+}
+
+/// The video folders under `dir`: `dir` itself when it is one, else its `videos/*` and
+/// `ubfc/subject*` (a `dataset` folder), else its `subject*` (a UBFC-rPPG folder) and other
+/// subfolders that are videos.
+pub fn video_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let is_video = |d: &Path| {
+        d.join("vid.avi").is_file() || (d.join("frames").is_dir() && d.join("ppg.csv").is_file())
+    };
+    if is_video(dir) {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let mut out = Vec::new();
+    // A dataset with both layouts: our own folders only (the same videos).
+    let roots: Vec<PathBuf> = if dir.join("videos").is_dir() {
+        vec![dir.join("videos")]
+    } else if dir.join("ubfc").is_dir() {
+        vec![dir.join("ubfc")]
+    } else {
+        vec![dir.to_path_buf()]
+    };
+    for root in roots {
+        let entries = std::fs::read_dir(&root).map_err(|e| Error::io(&root, e))?;
+        for e in entries {
+            let p = e.map_err(|e| Error::io(&root, e))?.path();
+            if p.is_dir() && is_video(&p) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        return Err(Error::input(
+            dir,
+            "a video folder (frames/ + ppg.csv, or vid.avi + ground_truth.txt) or a folder of them",
+        ));
+    }
+    Ok(out)
+}
+
+fn read_png(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
+    let img = image::open(path)
+        .map_err(|e| Error::input(path, format!("a PNG frame ({e})")))?
+        .to_rgb8();
+    Ok((img.width() as usize, img.height() as usize, img.into_raw()))
+}
+
+/// The PPG column of our ppg.csv, or line 1 of a UBFC ground_truth.txt.
+fn read_ppg(dir: &Path) -> Result<Vec<f64>> {
+    let csv = dir.join("ppg.csv");
+    if csv.is_file() {
+        let text = std::fs::read_to_string(&csv).map_err(|e| Error::io(&csv, e))?;
+        return text
+            .lines()
+            .enumerate()
+            .skip(1)
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| {
+                l.split(',')
+                    .nth(2)
+                    .and_then(|v| v.trim().parse::<f64>().ok())
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        Error::data(
+                            csv.display().to_string(),
+                            i + 1,
+                            "frame,time_s,ppg,… with a finite ppg",
+                        )
+                    })
+            })
+            .collect();
+    }
+    let gt = dir.join("ground_truth.txt");
+    let text = std::fs::read_to_string(&gt).map_err(|e| {
+        Error::input(
+            &gt,
+            format!("the video's PPG: ppg.csv or ground_truth.txt ({e})"),
+        )
+    })?;
+    text.lines()
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .map(|v| {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| {
+                    Error::data(
+                        gt.display().to_string(),
+                        1,
+                        format!("finite PPG values, got `{v}`"),
+                    )
+                })
+        })
+        .collect()
+}
+
+/// A video folder's frame rate: its meta.json's `fps`, else 30 (UBFC-rPPG's).
+pub fn load_fps(dir: &Path) -> f64 {
+    std::fs::read_to_string(dir.join("meta.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|m| m.get("fps").and_then(|v| v.as_f64()))
+        .unwrap_or(30.0)
+}
+
+/// Load a video folder.
+pub fn load_video(dir: &Path) -> Result<Video> {
+    let name = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let meta: Option<serde_json::Value> = std::fs::read_to_string(dir.join("meta.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let fps = load_fps(dir);
+    let skin_type = meta.as_ref().and_then(|m| {
+        m.get("skin_type_edit")
+            .and_then(|e| e.get("skin_type"))
+            .or_else(|| m.get("source").and_then(|s| s.get("skin_type")))
+            .and_then(|v| v.as_u64())
+            .map(|v| v as u8)
+    });
+    let (width, height, frames) = if dir.join("frames").is_dir() {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("frames"))
+            .map_err(|e| Error::io(dir.join("frames"), e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("png"))
+            .collect();
+        files.sort();
+        let mut all = Vec::new();
+        let mut dims = (0, 0);
+        for f in &files {
+            let (w, h, px) = read_png(f)?;
+            if all.is_empty() {
+                dims = (w, h);
+            } else if (w, h) != dims {
+                return Err(Error::input(
+                    f,
+                    format!("a {}×{} frame like the first, got {w}×{h}", dims.0, dims.1),
+                ));
+            }
+            all.extend_from_slice(&px);
+        }
+        (dims.0, dims.1, all)
+    } else {
+        crate::dataset::avi::read_avi(&dir.join("vid.avi"))?
+    };
+    let ppg = read_ppg(dir)?;
+    let n = width * height * 3;
+    let t = frames.len().checked_div(n).unwrap_or(0);
+    if t != ppg.len() {
+        return Err(Error::input(
+            dir,
+            format!(
+                "one PPG value per frame: {t} frames, {} PPG values",
+                ppg.len()
+            ),
+        ));
+    }
+    let mask = if dir.join("mask.png").is_file() {
+        let m = image::open(dir.join("mask.png"))
+            .map_err(|e| Error::input(dir.join("mask.png"), e.to_string()))?
+            .to_luma8();
+        ((m.width() as usize, m.height() as usize) == (width, height))
+            .then(|| m.into_raw().iter().map(|&v| v > 127).collect())
+    } else {
+        None
+    };
+    Ok(Video {
+        name,
+        width,
+        height,
+        frames,
+        ppg,
+        mask,
+        skin_type,
+        fps,
+    })
+}
+
+/// The square face box (x0, y0, side), enlarged by `coef` about the mask's bounding box (the
+/// whole frame without a mask), clamped inside the frame.
+pub fn face_box(v: &Video, coef: f64) -> (usize, usize, usize) {
+    let (w, h) = (v.width, v.height);
+    let bbox = v.mask.as_ref().and_then(|m| {
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for y in 0..h {
+            for x in 0..w {
+                if m[y * w + x] {
+                    (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+                }
+            }
+        }
+        (x1 > x0 && y1 > y0).then_some((x0, y0, x1, y1))
+    });
+    let (x0, y0, x1, y1) = bbox.unwrap_or((0, 0, w, h));
+    let side = (((x1 - x0).max(y1 - y0) as f64 * if bbox.is_some() { coef } else { 1.0 }).round()
+        as usize)
+        .clamp(1, w.min(h));
+    let (cx, cy) = ((x0 + x1) as f64 / 2.0, (y0 + y1) as f64 / 2.0);
+    let place =
+        |c: f64, len: usize| ((c - side as f64 / 2.0).round().max(0.0) as usize).min(len - side);
+    (place(cx, w), place(cy, h), side)
+}
+
+/// A crop of `frame` (RGB, `w` wide) at (x0, y0, side) resized to `size`² by area averaging
+/// (each output pixel the mean of the input area it covers, fractional pixels weighted).
+pub fn area_resize(frame: &[u8], w: usize, b: (usize, usize, usize), size: usize) -> Vec<f32> {
+    let (x0, y0, side) = b;
+    let scale = side as f64 / size as f64;
+    // Per output index, the (input index, weight) pairs along one axis.
+    let taps: Vec<Vec<(usize, f64)>> = (0..size)
+        .map(|o| {
+            let (a, z) = (o as f64 * scale, (o + 1) as f64 * scale);
+            let mut v = Vec::new();
+            let mut i = a.floor() as usize;
+            while (i as f64) < z && i < side {
+                let wgt = (z.min(i as f64 + 1.0) - a.max(i as f64)).max(0.0);
+                if wgt > 0.0 {
+                    v.push((i, wgt / scale));
+                }
+                i += 1;
+            }
+            v
+        })
+        .collect();
+    let mut out = vec![0f32; size * size * 3];
+    for (oy, ty) in taps.iter().enumerate() {
+        for (ox, tx) in taps.iter().enumerate() {
+            let mut acc = [0.0f64; 3];
+            for &(iy, wy) in ty {
+                for &(ix, wx) in tx {
+                    let k = ((y0 + iy) * w + x0 + ix) * 3;
+                    for c in 0..3 {
+                        acc[c] += wy * wx * frame[k + c] as f64;
+                    }
+                }
+            }
+            for c in 0..3 {
+                out[(oy * size + ox) * 3 + c] = acc[c] as f32;
+            }
+        }
+    }
+    out
+}
+
+/// DiffNormalized frames [T·S·S·3] → the same shape: (x[t+1] − x[t]) / (x[t+1] + x[t] + 1e-7)
+/// over the whole video's standard deviation, a zero last frame, NaN → 0.
+pub fn diff_normalize(frames: &[f32], per_frame: usize) -> Vec<f32> {
+    let t = frames.len() / per_frame.max(1);
+    let mut d = vec![0f64; frames.len()];
+    for j in 0..t.saturating_sub(1) {
+        for k in 0..per_frame {
+            let (a, b) = (
+                frames[j * per_frame + k] as f64,
+                frames[(j + 1) * per_frame + k] as f64,
+            );
+            d[j * per_frame + k] = (b - a) / (b + a + 1e-7);
+        }
+    }
+    let n = ((t.saturating_sub(1)) * per_frame).max(1) as f64;
+    let body = &d[..t.saturating_sub(1) * per_frame];
+    let mean = body.iter().sum::<f64>() / n;
+    let std = (body.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n).sqrt();
+    d.iter()
+        .map(|v| {
+            let x = v / std;
+            if x.is_finite() { x as f32 } else { 0.0 }
+        })
+        .collect()
+}
+
+/// The DiffNormalized label: the PPG's first difference over its standard deviation, a zero
+/// last value, NaN → 0.
+pub fn diff_normalize_label(ppg: &[f64]) -> Vec<f32> {
+    let d: Vec<f64> = ppg.windows(2).map(|w| w[1] - w[0]).collect();
+    let n = d.len().max(1) as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let std = (d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n).sqrt();
+    d.iter()
+        .chain(std::iter::once(&0.0))
+        .map(|v| {
+            let x = v / std;
+            if x.is_finite() { x as f32 } else { 0.0 }
+        })
+        .collect()
+}
+
+/// One chunk: frames [T·S·S·3] (time, row, column, channel) and labels [T].
+#[derive(Clone)]
+pub struct Chunk {
+    pub input: Vec<f32>,
+    pub label: Vec<f32>,
+}
+
+/// A video's chunks.
+pub fn chunks(v: &Video, cfg: &PrepConfig) -> Result<Vec<Chunk>> {
+    if v.len() < cfg.chunk {
+        return Err(Error::input(
+            &v.name,
+            format!(
+                "a video of at least one chunk ({} frames), got {}",
+                cfg.chunk,
+                v.len()
+            ),
+        ));
+    }
+    let b = face_box(v, cfg.box_coef);
+    let n = v.width * v.height * 3;
+    let per = cfg.size * cfg.size * 3;
+    let mut resized = Vec::with_capacity(v.len() * per);
+    for t in 0..v.len() {
+        resized.extend(area_resize(
+            &v.frames[t * n..(t + 1) * n],
+            v.width,
+            b,
+            cfg.size,
+        ));
+    }
+    let x = diff_normalize(&resized, per);
+    let y = diff_normalize_label(&v.ppg);
+    Ok((0..v.len() / cfg.chunk)
+        .map(|c| Chunk {
+            input: x[c * cfg.chunk * per..(c + 1) * cfg.chunk * per].to_vec(),
+            label: y[c * cfg.chunk..(c + 1) * cfg.chunk].to_vec(),
+        })
+        .collect())
+}
+
+/// A video's chunks from the cache `cache/NAME/SETTINGS/` (inputN.npy [T, S, S, 3],
+/// labelN.npy [T]), made and written there first if absent.
+pub fn cached_chunks(
+    dir: &Path,
+    cache: &Path,
+    cfg: &PrepConfig,
+) -> Result<(Vec<Chunk>, Option<u8>)> {
+    use ndarray_npy::{ReadNpyExt, WriteNpyExt};
+    let key = dir
+        .canonicalize()
+        .unwrap_or_else(|_| dir.to_path_buf())
+        .display()
+        .to_string()
+        .replace(['/', '\\', ':'], "_");
+    let root = cache.join(cfg.cache_name()).join(key);
+    let done = root.join("done.json");
+    if done.is_file() {
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&done).map_err(|e| Error::io(&done, e))?)
+                .map_err(|e| Error::input(&done, e.to_string()))?;
+        let count = meta["chunks"].as_u64().unwrap_or(0) as usize;
+        let skin = meta["skin_type"].as_u64().map(|v| v as u8);
+        let mut out = Vec::with_capacity(count);
+        for k in 0..count {
+            let read = |name: String| -> Result<Vec<f32>> {
+                let p = root.join(name);
+                let f = std::fs::File::open(&p).map_err(|e| Error::io(&p, e))?;
+                Ok(ndarray::ArrayD::<f32>::read_npy(f)
+                    .map_err(|e| Error::input(&p, format!("a cached chunk ({e})")))?
+                    .into_raw_vec_and_offset()
+                    .0)
+            };
+            out.push(Chunk {
+                input: read(format!("input{k}.npy"))?,
+                label: read(format!("label{k}.npy"))?,
+            });
+        }
+        return Ok((out, skin));
+    }
+    let v = load_video(dir)?;
+    let cs = chunks(&v, cfg)?;
+    std::fs::create_dir_all(&root).map_err(|e| Error::io(&root, e))?;
+    let s = cfg.size;
+    for (k, c) in cs.iter().enumerate() {
+        let write = |name: String, a: ndarray::ArrayD<f32>| -> Result<()> {
+            let mut bytes = Vec::new();
+            a.write_npy(&mut bytes)
+                .map_err(|e| Error::Internal(e.to_string()))?;
+            crate::io::write_atomic(&root.join(name), &bytes)
+        };
+        let shape = ndarray::IxDyn(&[cfg.chunk, s, s, 3]);
+        write(
+            format!("input{k}.npy"),
+            ndarray::ArrayD::from_shape_vec(shape, c.input.clone())
+                .map_err(|e| Error::Internal(e.to_string()))?,
+        )?;
+        write(
+            format!("label{k}.npy"),
+            ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[cfg.chunk]), c.label.clone())
+                .map_err(|e| Error::Internal(e.to_string()))?,
+        )?;
+    }
+    crate::io::write_json(
+        &done,
+        &serde_json::json!({ "chunks": cs.len(), "skin_type": v.skin_type, "video": dir.display().to_string(), "settings": cfg }),
+    )?;
+    Ok((cs, v.skin_type))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diff_normalized_frames_and_labels_match_hand_computed_values() {
+        // Two pixels of one channel each (per_frame = 3: one RGB pixel), three frames.
+        let frames = [10.0f32, 20.0, 30.0, 12.0, 20.0, 27.0, 12.0, 22.0, 30.0];
+        let d = diff_normalize(&frames, 3);
+        let raw = [2.0 / 22.0, 0.0, -3.0 / 57.0, 0.0, 2.0 / 42.0, 3.0 / 57.0];
+        let mean = raw.iter().sum::<f64>() / 6.0;
+        let std = (raw.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / 6.0).sqrt();
+        for k in 0..6 {
+            assert!(
+                (d[k] as f64 - raw[k] / std).abs() < 1e-5,
+                "{k}: {} {}",
+                d[k],
+                raw[k] / std
+            );
+        }
+        assert_eq!(&d[6..], &[0.0, 0.0, 0.0]);
+        let l = diff_normalize_label(&[1.0, 3.0, 2.0, 2.0]);
+        let dd = [2.0, -1.0, 0.0];
+        let m = 1.0 / 3.0;
+        let s = (dd.iter().map(|v: &f64| (v - m) * (v - m)).sum::<f64>() / 3.0).sqrt();
+        for k in 0..3 {
+            assert!((l[k] as f64 - dd[k] / s).abs() < 1e-6);
+        }
+        assert_eq!(l[3], 0.0);
+        // A still video: every difference 0, the std 0: zeros, not NaN.
+        assert!(diff_normalize(&[5.0; 12], 3).iter().all(|v| *v == 0.0));
+        assert!(diff_normalize_label(&[2.0; 5]).iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn the_area_filter_averages_and_the_face_box_stays_inside() {
+        // A 4×4 frame to 2×2: each output the mean of a 2×2 block.
+        let frame: Vec<u8> = (0..16).flat_map(|k| [k as u8 * 10; 3]).collect();
+        let out = area_resize(&frame, 4, (0, 0, 4), 2);
+        assert_eq!(out[0], (0.0 + 10.0 + 40.0 + 50.0) / 4.0);
+        assert_eq!(out[3 * 3], (100.0 + 110.0 + 140.0 + 150.0) / 4.0);
+        // 3 → 2: fractional weights (1, 0.5 | 0.5, 1) / 1.5 per axis.
+        let f3: Vec<u8> = (0..9).flat_map(|k| [k as u8 * 10; 3]).collect();
+        let o = area_resize(&f3, 3, (0, 0, 3), 2);
+        let want = (1.0 * 0.0 + 0.5 * 10.0 + 0.5 * 30.0 + 0.25 * 40.0) / 2.25;
+        assert!((o[0] as f64 - want).abs() < 1e-4, "{} {want}", o[0]);
+        let mut mask = vec![false; 100];
+        for y in 2..6 {
+            for x in 6..10 {
+                mask[y * 10 + x] = true;
+            }
+        }
+        let v = Video {
+            name: "t".into(),
+            width: 10,
+            height: 10,
+            frames: vec![0; 300],
+            ppg: vec![0.0],
+            mask: Some(mask),
+            skin_type: None,
+            fps: 30.0,
+        };
+        let (x0, y0, side) = face_box(&v, 1.5);
+        assert_eq!(side, 6);
+        assert!(x0 + side <= 10 && y0 + side <= 10, "{x0} {y0} {side}");
+    }
+}

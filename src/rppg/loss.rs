@@ -1,0 +1,103 @@
+//! The negative Pearson loss (Wang et al. 2022, eq. 9; Yu et al. 2019): 1 − r between each
+//! predicted signal and its label over the clip's frames, averaged over the batch. Scale and
+//! offset free, as an rPPG signal's are.
+
+use burn::tensor::Tensor;
+
+/// A small floor under the variances' product: a constant prediction gives r = 0, not NaN.
+const EPS: f64 = 1e-12;
+
+/// mean over the batch of 1 − r(pred_b, label_b), [B, T] each.
+pub fn neg_pearson(pred: Tensor<2>, label: Tensor<2>) -> Tensor<1> {
+    let pc = pred.clone() - pred.mean_dim(1);
+    let lc = label.clone() - label.mean_dim(1);
+    let cov = (pc.clone() * lc.clone()).sum_dim(1);
+    let var = (pc.clone() * pc).sum_dim(1) * (lc.clone() * lc).sum_dim(1);
+    let r = cov / (var + EPS).sqrt();
+    (r.neg() + 1.0).mean()
+}
+
+/// The f64 reference: 1 − r of two signals.
+pub fn neg_pearson_ref(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    1.0 - sxy / (sxx * syy + EPS).sqrt()
+}
+
+/// The closed-form gradient of 1 − r with respect to x:
+/// −∂r/∂x_i = −[(y_i − ȳ)/√(Sxx·Syy) − r (x_i − x̄)/Sxx].
+pub fn neg_pearson_grad_ref(x: &[f64], y: &[f64]) -> Vec<f64> {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
+    let syy: f64 = y.iter().map(|b| (b - my) * (b - my)).sum();
+    let r = 1.0 - neg_pearson_ref(x, y);
+    x.iter()
+        .zip(y)
+        .map(|(a, b)| -((b - my) / (sxx * syy).sqrt() - r * (a - mx) / sxx))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, TensorData};
+
+    fn signals() -> (Vec<f64>, Vec<f64>) {
+        let x: Vec<f64> = (0..64)
+            .map(|i| (i as f64 * 0.3).sin() + 0.1 * (i as f64 * 1.7).cos())
+            .collect();
+        let y: Vec<f64> = (0..64)
+            .map(|i| 3.0 * (i as f64 * 0.3 + 0.4).sin() + 5.0)
+            .collect();
+        (x, y)
+    }
+
+    #[test]
+    fn the_loss_and_its_gradient_match_the_closed_form() {
+        let device = Device::flex().autodiff();
+        let (x, y) = signals();
+        let t = |v: &[f64]| {
+            Tensor::<2>::from_data(
+                TensorData::new(
+                    v.iter().map(|&a| a as f32).collect::<Vec<f32>>(),
+                    [1, v.len()],
+                ),
+                &device,
+            )
+        };
+        let px = t(&x).require_grad();
+        let loss = neg_pearson(px.clone(), t(&y));
+        let got = crate::decoder::to_vec(loss.clone())[0];
+        let want = neg_pearson_ref(&x, &y);
+        assert!((got as f64 - want).abs() < 1e-5, "{got} {want}");
+        let grads = loss.backward();
+        let g = crate::decoder::to_vec(px.grad(&grads).unwrap());
+        let gr = neg_pearson_grad_ref(&x, &y);
+        for (a, b) in g.iter().zip(&gr) {
+            assert!((*a as f64 - b).abs() < 1e-5, "{a} {b}");
+        }
+        // Finite differences agree with the closed form.
+        let h = 1e-6;
+        for i in [0, 17, 63] {
+            let mut xp = x.clone();
+            xp[i] += h;
+            let fd = (neg_pearson_ref(&xp, &y) - neg_pearson_ref(&x, &y)) / h;
+            assert!((fd - gr[i]).abs() < 1e-5, "{i}: {fd} {}", gr[i]);
+        }
+        // Identical signals: 0; opposite: 2; a constant prediction: 1 and finite.
+        assert!(neg_pearson_ref(&y, &y).abs() < 1e-12);
+        assert!(
+            (neg_pearson_ref(&y.iter().map(|v| -v).collect::<Vec<_>>(), &y) - 2.0).abs() < 1e-12
+        );
+        let flat = neg_pearson(t(&[1.0; 64]), t(&y));
+        let v = crate::decoder::to_vec(flat)[0];
+        assert!((v - 1.0).abs() < 1e-6);
+    }
+}

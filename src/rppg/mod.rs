@@ -1,0 +1,13 @@
+//! Networks that read pulses from face videos (issue 32, in progress), in rPPG-Toolbox's split:
+//! `data` (videos → face crops → DiffNormalized chunks, cached), `model` (PhysNet as the toolbox
+//! builds it), `loss` (negative Pearson), `train` (Adam, checkpoints, resume), `post` (the
+//! toolbox's post-processing and metrics) and `evaluate` (per video and per skin group).
+//!
+//! May import: everything up to `dataset`. Nothing in `bench`.
+
+pub mod data;
+pub mod evaluate;
+pub mod loss;
+pub mod model;
+pub mod post;
+pub mod train;

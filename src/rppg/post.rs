@@ -1,0 +1,337 @@
+//! rPPG-Toolbox's post-processing (`evaluation/post_process.py`), re-derived: a network's
+//! DiffNormalized output is integrated (cumulative sum), detrended by smoothness priors
+//! (Tarvainen et al. 2002, λ = 100), band-passed (1st-order Butterworth, 0.6–3.3 Hz, zero
+//! phase), and its heart rate read at the periodogram's peak in the band (nfft: the next power
+//! of 2); SNR is the power within ±6 BPM of the label's first two harmonics over the rest of
+//! the band; MACC the largest |r| over circular lags.
+
+use rustfft::{FftPlanner, num_complex::Complex};
+use sci_rs::signal::filter::design::{DigitalFilter, FilterBandType, FilterOutputType, butter_dyn};
+use sci_rs::signal::filter::sosfiltfilt_dyn;
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+/// The band the toolbox filters to and searches for the heart rate in, Hz.
+pub const BAND_HZ: (f64, f64) = (0.6, 3.3);
+/// The smoothness-priors detrend's λ.
+pub const DETREND_LAMBDA: f64 = 100.0;
+
+/// z = (I − (I + λ² DᵀD)⁻¹) x, D the second-difference operator [(n−2)×n]: x minus its
+/// smooth trend. I + λ²DᵀD is symmetric positive definite and pentadiagonal: solved by a
+/// banded Cholesky factorisation in O(n).
+pub fn detrend(x: &[f64], lambda: f64) -> Vec<f64> {
+    let n = x.len();
+    if n < 3 {
+        return vec![0.0; n];
+    }
+    let l2 = lambda * lambda;
+    // DᵀD's bands: main, first and second off-diagonals.
+    let mut d0 = vec![6.0; n];
+    let mut d1 = vec![-4.0; n - 1];
+    let d2 = vec![1.0; n - 2];
+    d0[0] = 1.0;
+    d0[n - 1] = 1.0;
+    d0[1] = 5.0;
+    d0[n - 2] = 5.0;
+    if n == 3 {
+        d0[1] = 4.0;
+    }
+    d1[0] = -2.0;
+    d1[n - 2] = -2.0;
+    if n == 3 {
+        d1 = vec![-2.0, -2.0];
+    }
+    // A = I + λ² DᵀD; Cholesky A = L Lᵀ with L lower-banded (bandwidth 2).
+    let a0: Vec<f64> = d0.iter().map(|v| 1.0 + l2 * v).collect();
+    let a1: Vec<f64> = d1.iter().map(|v| l2 * v).collect();
+    let a2: Vec<f64> = d2.iter().map(|v| l2 * v).collect();
+    let (mut l0, mut l1, mut l2v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for i in 0..n {
+        // L[i][i-2], L[i][i-1], L[i][i]
+        let li2 = if i >= 2 { a2[i - 2] / l0[i - 2] } else { 0.0 };
+        let li1 = if i >= 1 {
+            let t = a1[i - 1] - if i >= 2 { li2 * l1[i - 1] } else { 0.0 };
+            t / l0[i - 1]
+        } else {
+            0.0
+        };
+        let diag = a0[i] - li1 * li1 - li2 * li2;
+        l0[i] = diag.max(1e-300).sqrt();
+        l1[i] = li1;
+        l2v[i] = li2;
+    }
+    // Solve L y = x, then Lᵀ t = y; z = x − t.
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        let mut s = x[i];
+        if i >= 1 {
+            s -= l1[i] * y[i - 1];
+        }
+        if i >= 2 {
+            s -= l2v[i] * y[i - 2];
+        }
+        y[i] = s / l0[i];
+    }
+    let mut t = vec![0.0; n];
+    for i in (0..n).rev() {
+        let mut s = y[i];
+        if i + 1 < n {
+            s -= l1[i + 1] * t[i + 1];
+        }
+        if i + 2 < n {
+            s -= l2v[i + 2] * t[i + 2];
+        }
+        t[i] = s / l0[i];
+    }
+    x.iter().zip(&t).map(|(a, b)| a - b).collect()
+}
+
+/// The toolbox's band-pass: `butter(1, [0.6, 3.3], 'bandpass', fs)` applied forward and
+/// backward (odd extension of 9 samples, steady-state initial conditions, as scipy's filtfilt).
+pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
+    if !(fps.is_finite() && fps > 2.0 * BAND_HZ.1) {
+        return Err(Error::invalid(
+            "fps",
+            format!("a frame rate above {} Hz, got {fps}", 2.0 * BAND_HZ.1),
+        ));
+    }
+    let DigitalFilter::Sos(sos) = butter_dyn(
+        1,
+        vec![BAND_HZ.0, BAND_HZ.1],
+        Some(FilterBandType::Bandpass),
+        Some(false),
+        Some(FilterOutputType::Sos),
+        Some(fps),
+    ) else {
+        return Err(Error::Internal("Butterworth design gave no SOS".into()));
+    };
+    if x.len() <= 9 {
+        return Err(Error::invalid(
+            "signal",
+            format!("more than 9 samples for the band-pass, got {}", x.len()),
+        ));
+    }
+    Ok(sosfiltfilt_dyn(x.iter().copied(), &sos.sos))
+}
+
+/// The one-sided periodogram's frequencies and powers (boxcar window, nfft = the next power
+/// of 2 ≥ n; powers up to a constant factor, which neither the peak nor the SNR sees).
+pub fn periodogram(x: &[f64], fps: f64) -> (Vec<f64>, Vec<f64>) {
+    let nfft = x.len().max(1).next_power_of_two();
+    let mut buf: Vec<Complex<f64>> = (0..nfft)
+        .map(|k| Complex::new(x.get(k).copied().unwrap_or(0.0), 0.0))
+        .collect();
+    FftPlanner::new().plan_fft_forward(nfft).process(&mut buf);
+    let bins = nfft / 2 + 1;
+    let f = (0..bins).map(|k| k as f64 * fps / nfft as f64).collect();
+    let p = (0..bins).map(|k| buf[k].norm_sqr()).collect();
+    (f, p)
+}
+
+/// HR (BPM) at the periodogram's peak within the band.
+pub fn fft_hr(x: &[f64], fps: f64) -> f64 {
+    let (f, p) = periodogram(x, fps);
+    let best = (0..f.len())
+        .filter(|&k| f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1)
+        .max_by(|&a, &b| p[a].total_cmp(&p[b]));
+    best.map_or(f64::NAN, |k| 60.0 * f[k])
+}
+
+/// SNR (dB): power within ±6 BPM of `hr_label`'s first two harmonics over the rest of the band.
+pub fn snr_db(x: &[f64], hr_label: f64, fps: f64) -> f64 {
+    let (f, p) = periodogram(x, fps);
+    let (h1, h2, dev) = (hr_label / 60.0, 2.0 * hr_label / 60.0, 6.0 / 60.0);
+    let near = |v: f64, h: f64| v >= h - dev && v <= h + dev;
+    let (mut sig, mut rest) = (0.0, 0.0);
+    for k in 0..f.len() {
+        if near(f[k], h1) || near(f[k], h2) {
+            sig += p[k];
+        } else if f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1 {
+            rest += p[k];
+        }
+    }
+    if rest > 0.0 {
+        10.0 * (sig / rest).log10()
+    } else {
+        0.0
+    }
+}
+
+/// Pearson r of two equal-length signals (0 when either is constant).
+pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return 0.0;
+    }
+    let (ma, mb) = (
+        a[..n].iter().sum::<f64>() / n as f64,
+        b[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for k in 0..n {
+        let (x, y) = (a[k] - ma, b[k] - mb);
+        sab += x * y;
+        saa += x * x;
+        sbb += y * y;
+    }
+    if saa * sbb > 0.0 {
+        sab / (saa * sbb).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The maximum |r| between `pred` and `gt` rolled by every lag 0..n−1.
+pub fn macc(pred: &[f64], gt: &[f64]) -> f64 {
+    let n = pred.len().min(gt.len());
+    (0..n.saturating_sub(1))
+        .map(|lag| {
+            let rolled: Vec<f64> = (0..n).map(|i| gt[(i + n - lag) % n]).collect();
+            pearson(&pred[..n], &rolled).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// One video's HR and quality, as `calculate_metric_per_video` reports them.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct VideoHr {
+    pub hr_label_bpm: f64,
+    pub hr_pred_bpm: f64,
+    pub snr_db: f64,
+    pub macc: f64,
+}
+
+/// A video's prediction and label (DiffNormalized when `diff`) → its HR, SNR and MACC.
+pub fn per_video(pred: &[f64], label: &[f64], fps: f64, diff: bool) -> Result<VideoHr> {
+    let prep = |x: &[f64]| -> Result<Vec<f64>> {
+        let s: Vec<f64> = if diff {
+            x.iter()
+                .scan(0.0, |acc, v| {
+                    *acc += v;
+                    Some(*acc)
+                })
+                .collect()
+        } else {
+            x.to_vec()
+        };
+        bandpass(&detrend(&s, DETREND_LAMBDA), fps)
+    };
+    let (p, l) = (prep(pred)?, prep(label)?);
+    let hr_label = fft_hr(&l, fps);
+    Ok(VideoHr {
+        hr_label_bpm: hr_label,
+        hr_pred_bpm: fft_hr(&p, fps),
+        snr_db: snr_db(&p, hr_label, fps),
+        macc: macc(&p, &l),
+    })
+}
+
+/// MAE, RMSE, MAPE (%), Pearson r of HR over videos, and their mean SNR.
+#[derive(Debug, Clone, Serialize)]
+pub struct Metrics {
+    pub videos: usize,
+    pub mae_bpm: f64,
+    pub rmse_bpm: f64,
+    pub mape_pct: f64,
+    pub pearson: f64,
+    pub snr_db: f64,
+}
+
+pub fn metrics(v: &[VideoHr]) -> Metrics {
+    let n = v.len().max(1) as f64;
+    let err: Vec<f64> = v.iter().map(|h| h.hr_pred_bpm - h.hr_label_bpm).collect();
+    let pred: Vec<f64> = v.iter().map(|h| h.hr_pred_bpm).collect();
+    let label: Vec<f64> = v.iter().map(|h| h.hr_label_bpm).collect();
+    Metrics {
+        videos: v.len(),
+        mae_bpm: err.iter().map(|e| e.abs()).sum::<f64>() / n,
+        rmse_bpm: (err.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+        mape_pct: 100.0
+            * v.iter()
+                .map(|h| ((h.hr_pred_bpm - h.hr_label_bpm) / h.hr_label_bpm).abs())
+                .sum::<f64>()
+            / n,
+        pearson: pearson(&pred, &label),
+        snr_db: v.iter().map(|h| h.snr_db).sum::<f64>() / n,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The dense reference: (I − (I + λ²DᵀD)⁻¹) x by Gaussian elimination.
+    fn detrend_dense(x: &[f64], lambda: f64) -> Vec<f64> {
+        let n = x.len();
+        let mut a = vec![vec![0.0; n]; n];
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        for r in 0..n - 2 {
+            let d = [(r, 1.0), (r + 1, -2.0), (r + 2, 1.0)];
+            for &(i, di) in &d {
+                for &(j, dj) in &d {
+                    a[i][j] += lambda * lambda * di * dj;
+                }
+            }
+        }
+        let mut b = x.to_vec();
+        for c in 0..n {
+            let p = a[c][c];
+            for r in c + 1..n {
+                let f = a[r][c] / p;
+                for k in c..n {
+                    a[r][k] -= f * a[c][k];
+                }
+                b[r] -= f * b[c];
+            }
+        }
+        let mut t = vec![0.0; n];
+        for r in (0..n).rev() {
+            let s: f64 = (r + 1..n).map(|k| a[r][k] * t[k]).sum();
+            t[r] = (b[r] - s) / a[r][r];
+        }
+        x.iter().zip(&t).map(|(a, b)| a - b).collect()
+    }
+
+    #[test]
+    fn the_banded_detrend_matches_the_dense_solve() {
+        for n in [3, 4, 5, 17, 64] {
+            let x: Vec<f64> = (0..n)
+                .map(|i| 0.01 * (i * i) as f64 + (i as f64 * 0.9).sin())
+                .collect();
+            for lambda in [1.0, 10.0, 100.0] {
+                let (a, b) = (detrend(&x, lambda), detrend_dense(&x, lambda));
+                for (p, q) in a.iter().zip(&b) {
+                    assert!(
+                        (p - q).abs() < 1e-7 * (1.0 + q.abs()),
+                        "n {n} λ {lambda}: {p} {q}"
+                    );
+                }
+            }
+        }
+        // A straight line is all trend.
+        let line: Vec<f64> = (0..50).map(|i| 3.0 + 0.5 * i as f64).collect();
+        assert!(detrend(&line, 100.0).iter().all(|v| v.abs() < 1e-6));
+    }
+
+    #[test]
+    fn a_clean_pulse_gives_its_heart_rate_and_a_high_snr() {
+        let fps = 30.0;
+        let hr = 72.0;
+        let x: Vec<f64> = (0..900)
+            .map(|i| (std::f64::consts::TAU * hr / 60.0 * i as f64 / fps).sin() + 0.002 * i as f64)
+            .collect();
+        let diff: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).chain([0.0]).collect();
+        let v = per_video(&diff, &diff, fps, true).unwrap();
+        // nfft 1024 at 30 fps: bins of 1.76 BPM.
+        assert!((v.hr_pred_bpm - hr).abs() < 1.8, "{v:?}");
+        assert_eq!(v.hr_pred_bpm, v.hr_label_bpm);
+        assert!(v.snr_db > 10.0 && v.macc > 0.99, "{v:?}");
+        let m = metrics(&[v, v]);
+        assert_eq!(m.mae_bpm, 0.0);
+        assert!(bandpass(&x[..5], fps).is_err());
+        assert!(bandpass(&x, 5.0).is_err());
+    }
+}
