@@ -55,11 +55,25 @@ pub enum RppgCmd {
         #[arg(long)]
         force: bool,
     },
+    /// Run PhysNet on clips: a float32 .npy [B, 3, T, H, W] in, [B, T] out.
+    #[command(
+        after_help = "Example:\n  biofacenet rppg predict --checkpoint PURE_PhysNet_DiffNormalized.pth --input clip.npy --out pred.npy"
+    )]
+    Predict {
+        /// A trained run, or rPPG-Toolbox's PhysNet weights (.pth, which you bring).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        #[arg(long)]
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Score a trained run on videos it never saw: HR per video, metrics overall and per skin group.
     #[command(
         after_help = "Example:\n  biofacenet rppg evaluate --checkpoint runs/rppg --data datasets/train60"
     )]
     Evaluate {
+        /// A trained run, or rPPG-Toolbox's PhysNet weights (.pth, which you bring).
         #[arg(long)]
         checkpoint: PathBuf,
         #[arg(long, num_args = 1.., required = true)]
@@ -69,6 +83,9 @@ pub enum RppgCmd {
         split: String,
         #[arg(long)]
         cache: Option<PathBuf>,
+        /// Also score POS and CHROM on the same videos through the same post-processing.
+        #[arg(long)]
+        baselines: bool,
     },
 }
 
@@ -128,16 +145,56 @@ pub(super) fn rppg(what: RppgCmd) -> Result<()> {
             };
             print_json(&crate::rppg::train::train(&opts)?)
         }
+        RppgCmd::Predict {
+            checkpoint,
+            input,
+            out,
+        } => predict(&checkpoint, &input, &out),
         RppgCmd::Evaluate {
             checkpoint,
             data,
             split,
             cache,
+            baselines,
         } => {
             let cache = cache.unwrap_or_else(|| default_cache(&checkpoint));
-            let r = crate::rppg::evaluate::evaluate(&checkpoint, &data, &split, &cache)?;
+            let r = crate::rppg::evaluate::evaluate(&checkpoint, &data, &split, &cache, baselines)?;
             eprint!("{}", crate::rppg::evaluate::markdown(&r));
             print_json(&to_json(&r)?)
         }
     }
+}
+
+/// `rppg predict`: a model's output on the clips of an .npy, written atomically as .npy.
+fn predict(checkpoint: &Path, input: &Path, out: &Path) -> Result<()> {
+    use ndarray_npy::{ReadNpyExt, WriteNpyExt};
+    let f = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
+    let a = ndarray::Array5::<f32>::read_npy(f)
+        .map_err(|e| Error::input(input, format!("a float32 .npy [B, 3, T, H, W] ({e})")))?;
+    let dims: [usize; 5] = a
+        .shape()
+        .try_into()
+        .map_err(|_| Error::input(input, "5 dimensions"))?;
+    crate::rppg::model::PhysNet::check_input(dims)
+        .map_err(|e| Error::input(input, e.to_string()))?;
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(Error::input(
+            input,
+            "finite values (the clip holds NaN or infinity)",
+        ));
+    }
+    let device = burn::tensor::Device::flex();
+    let (model, _) = crate::rppg::evaluate::open_model(checkpoint, &device)?;
+    let x = burn::tensor::Tensor::<5>::from_data(
+        burn::tensor::TensorData::new(a.iter().copied().collect::<Vec<f32>>(), dims),
+        &device,
+    );
+    let y = crate::decoder::to_vec(model.forward(x));
+    let arr = ndarray::Array2::from_shape_vec((dims[0], dims[2]), y)
+        .map_err(|e| Error::Internal(e.to_string()))?;
+    let mut bytes = Vec::new();
+    arr.write_npy(&mut bytes)
+        .map_err(|e| Error::Internal(e.to_string()))?;
+    crate::io::write_atomic(out, &bytes)?;
+    print_json(&serde_json::json!({ "out": out, "clips": dims[0], "frames": dims[2] }))
 }

@@ -107,7 +107,7 @@ impl Default for Split {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ppg {
-    /// A folder of PPG recordings (CSV `time_s,ppg`), each video from a random start.
+    /// A PPG recording (CSV `time_s,ppg`) or a folder of them, each video from a random start.
     pub recordings: Option<PathBuf>,
     /// Share of videos with a synthetic PPG (when recordings are given too; without
     /// recordings every PPG is synthetic, without `hr_bpm` none is).

@@ -137,26 +137,15 @@ pub fn photos(dir: &Path) -> Result<Vec<(String, PathBuf, PathBuf)>> {
     Ok(out)
 }
 
-/// The PPG recordings of `dir` (`*.csv`), sorted, each at least `need_s` long.
+/// The PPG recordings `dir` names (a CSV, or a folder's `*.csv`, sorted), each at least
+/// `need_s` long.
 fn recordings(dir: &Path, need_s: f64) -> Result<Vec<(PathBuf, Signal)>> {
     let field = "ppg.recordings";
-    let entries = std::fs::read_dir(dir).map_err(|e| {
-        Error::invalid(
-            field,
-            format!("a folder of PPG CSVs: {} ({e})", dir.display()),
-        )
-    })?;
-    let mut files: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("csv"))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        return Err(Error::invalid(
-            field,
-            format!("a folder with PPG CSVs: {} has none", dir.display()),
-        ));
-    }
+    let files: Vec<PathBuf> = if dir.is_file() {
+        vec![dir.to_path_buf()]
+    } else {
+        csv_files(dir, field)?
+    };
     files
         .into_iter()
         .map(|f| {
@@ -174,6 +163,28 @@ fn recordings(dir: &Path, need_s: f64) -> Result<Vec<(PathBuf, Signal)>> {
             Ok((f, s))
         })
         .collect()
+}
+
+/// The `*.csv` files of `dir`, sorted (at least one).
+fn csv_files(dir: &Path, field: &str) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        Error::invalid(
+            field,
+            format!("a folder of PPG CSVs: {} ({e})", dir.display()),
+        )
+    })?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().and_then(|x| x.to_str()) == Some("csv"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(Error::invalid(
+            field,
+            format!("a folder with PPG CSVs: {} has none", dir.display()),
+        ));
+    }
+    Ok(files)
 }
 
 /// The identities: simulated first, then the photos; each assigned a split by a seeded

@@ -40,10 +40,10 @@ impl Default for PrepConfig {
 
 impl PrepConfig {
     pub fn validate(&self) -> Result<()> {
-        if !(16..=256).contains(&self.size) || !self.size.is_multiple_of(16) {
+        if !(16..=256).contains(&self.size) {
             return Err(Error::invalid(
                 "data.size",
-                format!("16..=256 px, a multiple of 16, got {}", self.size),
+                format!("16..=256 px, got {}", self.size),
             ));
         }
         if self.chunk < 8 || !self.chunk.is_multiple_of(4) {
@@ -136,6 +136,11 @@ fn read_png(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
         .map_err(|e| Error::input(path, format!("a PNG frame ({e})")))?
         .to_rgb8();
     Ok((img.width() as usize, img.height() as usize, img.into_raw()))
+}
+
+/// A video folder's PPG, one value per frame.
+pub fn load_video_ppg(dir: &Path) -> Result<Vec<f64>> {
+    read_ppg(dir)
 }
 
 /// The PPG column of our ppg.csv, or line 1 of a UBFC ground_truth.txt.

@@ -21,6 +21,10 @@ pub struct VideoRow {
     pub group: Option<&'static str>,
     #[serde(flatten)]
     pub hr: VideoHr,
+    /// POS and CHROM on the same frames (the skin's mean colour per frame), through the same
+    /// post-processing (with `--baselines`).
+    pub pos: Option<VideoHr>,
+    pub chrom: Option<VideoHr>,
 }
 
 #[derive(Debug, Serialize)]
@@ -29,17 +33,92 @@ pub struct Report {
     pub videos: Vec<VideoRow>,
     pub overall: Metrics,
     pub groups: Vec<(String, Metrics)>,
+    /// Per method (`physnet`, and `pos`, `chrom` with baselines): overall and per group.
+    pub methods: Vec<MethodMetrics>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct MethodMetrics {
+    pub method: &'static str,
+    pub overall: Metrics,
+    pub groups: Vec<(String, Metrics)>,
+}
+
+/// The model `source` names: a trained run (its `best/model.bpk` and `config.toml`), or an
+/// rPPG-Toolbox PhysNet `.pth` (preprocessed as the toolbox trained it: 72 px, chunks of 128).
+pub fn open_model(
+    source: &Path,
+    device: &Device,
+) -> Result<(crate::rppg::model::PhysNet, RppgConfig)> {
+    if source.extension().and_then(|e| e.to_str()) == Some("pth") {
+        let cfg = RppgConfig {
+            seed: 0,
+            data: crate::rppg::data::PrepConfig {
+                size: 72,
+                chunk: 128,
+                box_coef: 1.5,
+            },
+            train: Default::default(),
+        };
+        return Ok((
+            crate::rppg::weights::load_toolbox_physnet(source, device)?.valid(),
+            cfg,
+        ));
+    }
+    let cfg_path = source.join("config.toml");
+    let text = std::fs::read_to_string(&cfg_path)
+        .map_err(|e| Error::input(&cfg_path, format!("a trained rPPG run's config.toml ({e})")))?;
+    let cfg = RppgConfig::from_toml(&text, &cfg_path)?;
+    let model = load_physnet(&source.join("best").join("model.bpk"), device)?.valid();
+    Ok((model, cfg))
+}
+
+/// A classical method on the video's first `frames` frames, post-processed as the network's
+/// output is (its raw trace: no integration), against the raw PPG.
+fn baseline(
+    dir: &Path,
+    frames: usize,
+    fps: f64,
+    method: crate::video::pulse::Method,
+) -> Result<VideoHr> {
+    let mask = dir.join("mask.png");
+    let rgb = crate::video::trace::mean_rgb(dir, mask.is_file().then_some(mask.as_path()))?;
+    let ppg = crate::rppg::data::load_video_ppg(dir)?;
+    let n = frames.min(rgb.len()).min(ppg.len());
+    let tr = crate::video::pulse::trace(&rgb[..n], fps, method);
+    per_video(&tr, &ppg[..n], fps, false)
+}
+
+fn by_group(
+    rows: &[VideoRow],
+    pick: impl Fn(&VideoRow) -> Option<VideoHr>,
+) -> (Metrics, Vec<(String, Metrics)>) {
+    let all: Vec<VideoHr> = rows.iter().filter_map(&pick).collect();
+    let groups = ["I-II", "III-IV", "V-VI"]
+        .iter()
+        .filter_map(|g| {
+            let v: Vec<VideoHr> = rows
+                .iter()
+                .filter(|r| r.group == Some(*g))
+                .filter_map(&pick)
+                .collect();
+            (!v.is_empty()).then(|| (g.to_string(), metrics(&v)))
+        })
+        .collect();
+    (metrics(&all), groups)
 }
 
 /// Evaluate the run `run` (its `best/model.bpk` and `config.toml`) on the `split` videos of
 /// each data folder (`test` of a dataset; all videos of a plain folder with `all`).
-pub fn evaluate(run: &Path, data: &[PathBuf], split: &str, cache: &Path) -> Result<Report> {
-    let cfg_path = run.join("config.toml");
-    let text = std::fs::read_to_string(&cfg_path)
-        .map_err(|e| Error::input(&cfg_path, format!("a trained rPPG run's config.toml ({e})")))?;
-    let cfg = RppgConfig::from_toml(&text, &cfg_path)?;
+pub fn evaluate(
+    run: &Path,
+    data: &[PathBuf],
+    split: &str,
+    cache: &Path,
+    baselines: bool,
+) -> Result<Report> {
     let device = Device::flex();
-    let model = load_physnet(&run.join("best").join("model.bpk"), &device)?.valid();
+    let (model, cfg) = open_model(run, &device)?;
     let mut dirs = Vec::new();
     for d in data {
         dirs.extend(split_videos(d, &[split])?);
@@ -65,47 +144,67 @@ pub fn evaluate(run: &Path, data: &[PathBuf], split: &str, cache: &Path) -> Resu
             label.extend(b.iter().flat_map(|c| c.label.iter().map(|&v| v as f64)));
         }
         let fps = crate::rppg::data::load_fps(&d);
+        let (pos, chrom) = if baselines {
+            use crate::video::pulse::Method;
+            (
+                Some(baseline(&d, pred.len(), fps, Method::Pos)?),
+                Some(baseline(&d, pred.len(), fps, Method::Chrom)?),
+            )
+        } else {
+            (None, None)
+        };
         rows.push(VideoRow {
-            video: d,
             skin_type: skin,
             group: skin.map(crate::simulate::fitzpatrick_group),
             hr: per_video(&pred, &label, fps, true)?,
+            pos,
+            chrom,
+            video: d,
         });
     }
-    let overall = metrics(&rows.iter().map(|r| r.hr).collect::<Vec<_>>());
-    let groups = ["I-II", "III-IV", "V-VI"]
-        .iter()
-        .filter_map(|g| {
-            let v: Vec<VideoHr> = rows
-                .iter()
-                .filter(|r| r.group == Some(*g))
-                .map(|r| r.hr)
-                .collect();
-            (!v.is_empty()).then(|| (g.to_string(), metrics(&v)))
-        })
-        .collect();
+    let (overall, groups) = by_group(&rows, |r| Some(r.hr));
+    let mut methods = vec![MethodMetrics {
+        method: "physnet",
+        overall: overall.clone(),
+        groups: groups.clone(),
+    }];
+    if baselines {
+        let picks: [(&'static str, fn(&VideoRow) -> Option<VideoHr>); 2] =
+            [("pos", |r| r.pos), ("chrom", |r| r.chrom)];
+        for (name, pick) in picks {
+            let (o, g) = by_group(&rows, pick);
+            methods.push(MethodMetrics {
+                method: name,
+                overall: o,
+                groups: g,
+            });
+        }
+    }
     Ok(Report {
         checkpoint: run.to_path_buf(),
         videos: rows,
         overall,
         groups,
+        methods,
     })
 }
 
-/// A markdown table of a report's overall and per-group metrics.
+/// A markdown table of a report's metrics, per method, overall and per group.
 pub fn markdown(r: &Report) -> String {
     let mut s = String::from(
-        "| videos | n | MAE (BPM) | RMSE | MAPE (%) | Pearson | SNR (dB) |\n|---|---|---|---|---|---|---|\n",
+        "| method | videos | n | MAE (BPM) | RMSE | MAPE (%) | Pearson | SNR (dB) |\n|---|---|---|---|---|---|---|---|\n",
     );
-    let row = |name: &str, m: &Metrics| {
-        format!(
-            "| {name} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |\n",
-            m.videos, m.mae_bpm, m.rmse_bpm, m.mape_pct, m.pearson, m.snr_db
-        )
-    };
-    s.push_str(&row("all", &r.overall));
-    for (g, m) in &r.groups {
-        s.push_str(&row(g, m));
+    for m in &r.methods {
+        let row = |name: &str, x: &Metrics| {
+            format!(
+                "| {} | {name} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |\n",
+                m.method, x.videos, x.mae_bpm, x.rmse_bpm, x.mape_pct, x.pearson, x.snr_db
+            )
+        };
+        s.push_str(&row("all", &m.overall));
+        for (g, x) in &m.groups {
+            s.push_str(&row(g, x));
+        }
     }
     s
 }

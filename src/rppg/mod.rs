@@ -11,3 +11,4 @@ pub mod loss;
 pub mod model;
 pub mod post;
 pub mod train;
+pub mod weights;

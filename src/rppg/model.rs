@@ -104,16 +104,14 @@ impl PhysNet {
         }
     }
 
-    /// What a clip must be: 3 channels, T a multiple of 4 (two temporal halvings), H and W
-    /// multiples of 16 (four spatial halvings).
+    /// What a clip must be: 3 channels, T a multiple of 4 (two temporal halvings), H and W at
+    /// least 16 (four spatial halvings, each rounding down as PyTorch's pools do: 72 → 4).
     pub fn check_input(dims: [usize; 5]) -> Result<()> {
-        let [_, c, t, h, w] = dims;
-        if c != 3 || t == 0 || t % 4 != 0 || h < 16 || h % 16 != 0 || w < 16 || w % 16 != 0 {
+        let [b, c, t, h, w] = dims;
+        if b == 0 || c != 3 || t == 0 || !t.is_multiple_of(4) || h < 16 || w < 16 {
             return Err(Error::invalid(
                 "clip",
-                format!(
-                    "[B, 3, T, H, W] with T a multiple of 4 and H, W multiples of 16, got {dims:?}"
-                ),
+                format!("[B, 3, T, H, W] with T a multiple of 4 and H, W ≥ 16, got {dims:?}"),
             ));
         }
         Ok(())
@@ -165,7 +163,13 @@ mod tests {
         let x = Tensor::<5>::zeros([2, 3, 8, 16, 16], &device);
         assert_eq!(m.forward(x).dims(), [2, 8]);
         assert!(PhysNet::check_input([1, 3, 8, 16, 16]).is_ok());
-        for bad in [[1, 3, 6, 16, 16], [1, 1, 8, 16, 16], [1, 3, 8, 24, 16]] {
+        assert!(PhysNet::check_input([1, 3, 128, 72, 72]).is_ok());
+        for bad in [
+            [1, 3, 6, 16, 16],
+            [1, 1, 8, 16, 16],
+            [1, 3, 8, 8, 16],
+            [0, 3, 8, 16, 16],
+        ] {
             assert!(PhysNet::check_input(bad).is_err(), "{bad:?}");
         }
     }

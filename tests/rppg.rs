@@ -1,0 +1,224 @@
+//! `rppg`: training on a dataset and resuming, evaluation per group, predict, and bad input.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+
+fn bin() -> Command {
+    Command::cargo_bin("biofacenet").unwrap()
+}
+
+/// A 6-video dataset (3 identities × 2 types, 8 s at 32 px, our layout) in `dir/ds`.
+fn dataset(dir: &Path) -> PathBuf {
+    let cfg = dir.join("ds.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 5\nseconds = 8.0\nsize = 32\nlayouts = [\"biofacenet\"]\n[identities]\nsimulated = 3\n[skin]\ntypes = [\"I\", \"II\", \"III\", \"IV\", \"V\", \"VI\"]\nper_identity = 2\n[split]\ntrain = 0.34\nval = 0.33\n[ppg]\nhr_bpm = [60.0, 100.0]\n",
+    )
+    .unwrap();
+    let out = dir.join("ds");
+    bin()
+        .args([
+            "dataset",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    out
+}
+
+fn train_cfg(dir: &Path, epochs: usize) -> PathBuf {
+    let p = dir.join(format!("rppg{epochs}.toml"));
+    std::fs::write(
+        &p,
+        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\n"),
+    )
+    .unwrap();
+    p
+}
+
+fn train(data: &Path, out: &Path, cfg: &Path, extra: &[&str]) -> std::process::Output {
+    bin()
+        .args([
+            "rppg",
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--config", cfg.to_str().unwrap()])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn training_resumes_to_the_uninterrupted_run_and_evaluate_scores_each_group() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let full = tmp.path().join("full");
+    let o = train(&ds, &full, &train_cfg(tmp.path(), 2), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let metrics = std::fs::read_to_string(full.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 3, "{metrics}");
+    assert!(full.join("best/model.bpk").is_file() && full.join("checkpoint/optim.bpk").is_file());
+    // One epoch, then --resume with the two-epoch config saved in the run.
+    let part = tmp.path().join("part");
+    assert!(
+        train(&ds, &part, &train_cfg(tmp.path(), 1), &[])
+            .status
+            .success()
+    );
+    std::fs::write(
+        part.join("config.toml"),
+        std::fs::read(full.join("config.toml")).unwrap(),
+    )
+    .unwrap();
+    let o = train(&ds, &part, &train_cfg(tmp.path(), 1), &["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let losses = |run: &Path| -> Vec<String> {
+        std::fs::read_to_string(run.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').take(3).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(losses(&part), losses(&full));
+    // Without --force an existing run is not overwritten.
+    let o = train(&ds, &full, &train_cfg(tmp.path(), 2), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    // Evaluate on the test split, with the baselines: per group rows, finite metrics.
+    let o = bin()
+        .args([
+            "rppg",
+            "evaluate",
+            "--checkpoint",
+            full.to_str().unwrap(),
+            "--data",
+            ds.to_str().unwrap(),
+            "--baselines",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["videos"].as_array().unwrap().len(), 2);
+    let methods: Vec<&str> = r["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["physnet", "pos", "chrom"]);
+    for m in r["methods"].as_array().unwrap() {
+        assert!(m["overall"]["mae_bpm"].as_f64().unwrap().is_finite(), "{m}");
+        assert!(!m["groups"].as_array().unwrap().is_empty());
+    }
+}
+
+#[test]
+fn bad_input_exits_2_naming_what_is_wrong_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let cfg = train_cfg(tmp.path(), 1);
+    let err = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).to_string();
+    // A clip shorter than one chunk (8 s = 240 frames; chunks of 256).
+    let long = tmp.path().join("long.toml");
+    std::fs::write(&long, "seed = 2\n[data]\nsize = 16\nchunk = 256\n").unwrap();
+    let out = tmp.path().join("run_long");
+    let o = train(&ds, &out, &long, &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    assert!(err(&o).contains("at least one chunk"), "{}", err(&o));
+    assert!(!out.exists());
+    // A PPG whose length does not match the frames.
+    let video = ds.join("videos/subject1");
+    let text = std::fs::read_to_string(video.join("ppg.csv")).unwrap();
+    let cut: String = text.lines().take(100).map(|l| format!("{l}\n")).collect();
+    std::fs::write(video.join("ppg.csv"), cut).unwrap();
+    let out = tmp.path().join("run_ppg");
+    let o = train(
+        &video,
+        &out,
+        &cfg,
+        &["--cache", tmp.path().join("c1").to_str().unwrap()],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    assert!(err(&o).contains("one PPG value per frame"), "{}", err(&o));
+    assert!(!out.exists());
+    // A UBFC-layout folder without its ground_truth.txt.
+    let ubfc = tmp.path().join("ubfc/subject1");
+    std::fs::create_dir_all(&ubfc).unwrap();
+    let rgb = vec![128u8; 16 * 16 * 3 * 40];
+    biofacenet::dataset::avi::write_avi(&ubfc.join("vid.avi"), &rgb, 16, 16, 30.0).unwrap();
+    let o = train(
+        &ubfc,
+        &tmp.path().join("run_gt"),
+        &cfg,
+        &["--cache", tmp.path().join("c2").to_str().unwrap()],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).contains("ground_truth.txt"), "{}", err(&o));
+    // NaN frames into predict, and a weights file with the wrong shapes.
+    let npy = tmp.path().join("nan.npy");
+    {
+        use ndarray_npy::WriteNpyExt;
+        let mut a = ndarray::Array5::<f32>::zeros((1, 3, 8, 16, 16));
+        a[[0, 1, 2, 3, 4]] = f32::NAN;
+        a.write_npy(std::fs::File::create(&npy).unwrap()).unwrap();
+    }
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/physnet_wrong_shape.pth");
+    let pred = tmp.path().join("pred.npy");
+    for (ckpt, want) in [
+        (
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures"),
+            "config.toml",
+        ),
+        (fixture.clone(), "physnet_wrong_shape.pth"),
+    ] {
+        let clean = tmp.path().join("clean.npy");
+        {
+            use ndarray_npy::WriteNpyExt;
+            ndarray::Array5::<f32>::zeros((1, 3, 8, 16, 16))
+                .write_npy(std::fs::File::create(&clean).unwrap())
+                .unwrap();
+        }
+        let o = bin()
+            .args([
+                "rppg",
+                "predict",
+                "--checkpoint",
+                ckpt.to_str().unwrap(),
+                "--input",
+                clean.to_str().unwrap(),
+                "--out",
+                pred.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+        assert!(err(&o).contains(want), "{want}: {}", err(&o));
+        assert!(!pred.exists());
+    }
+    let o = bin()
+        .args([
+            "rppg",
+            "predict",
+            "--checkpoint",
+            fixture.to_str().unwrap(),
+            "--input",
+            npy.to_str().unwrap(),
+            "--out",
+            pred.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).contains("NaN"), "{}", err(&o));
+    assert!(!pred.exists());
+}
