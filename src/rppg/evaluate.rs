@@ -89,6 +89,9 @@ fn baseline(
     per_video(&tr, &ppg[..n], fps, false)
 }
 
+/// Which of a row's results a table reads.
+type Pick = fn(&VideoRow) -> Option<VideoHr>;
+
 fn by_group(
     rows: &[VideoRow],
     pick: impl Fn(&VideoRow) -> Option<VideoHr>,
@@ -169,8 +172,7 @@ pub fn evaluate(
         groups: groups.clone(),
     }];
     if baselines {
-        let picks: [(&'static str, fn(&VideoRow) -> Option<VideoHr>); 2] =
-            [("pos", |r| r.pos), ("chrom", |r| r.chrom)];
+        let picks: [(&'static str, Pick); 2] = [("pos", |r| r.pos), ("chrom", |r| r.chrom)];
         for (name, pick) in picks {
             let (o, g) = by_group(&rows, pick);
             methods.push(MethodMetrics {
