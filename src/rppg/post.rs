@@ -6,11 +6,9 @@
 //! the band; MACC the largest |r| over circular lags.
 
 use rustfft::{FftPlanner, num_complex::Complex};
-use sci_rs::signal::filter::design::{DigitalFilter, FilterBandType, FilterOutputType, butter_dyn};
-use sci_rs::signal::filter::sosfiltfilt_dyn;
 use serde::Serialize;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// The band the toolbox filters to and searches for the heart rate in, Hz.
 pub const BAND_HZ: (f64, f64) = (0.6, 3.3);
@@ -90,29 +88,7 @@ pub fn detrend(x: &[f64], lambda: f64) -> Vec<f64> {
 /// The toolbox's band-pass: `butter(1, [0.6, 3.3], 'bandpass', fs)` applied forward and
 /// backward (odd extension of 9 samples, steady-state initial conditions, as scipy's filtfilt).
 pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
-    if !(fps.is_finite() && fps > 2.0 * BAND_HZ.1) {
-        return Err(Error::invalid(
-            "fps",
-            format!("a frame rate above {} Hz, got {fps}", 2.0 * BAND_HZ.1),
-        ));
-    }
-    let DigitalFilter::Sos(sos) = butter_dyn(
-        1,
-        vec![BAND_HZ.0, BAND_HZ.1],
-        Some(FilterBandType::Bandpass),
-        Some(false),
-        Some(FilterOutputType::Sos),
-        Some(fps),
-    ) else {
-        return Err(Error::Internal("Butterworth design gave no SOS".into()));
-    };
-    if x.len() <= 9 {
-        return Err(Error::invalid(
-            "signal",
-            format!("more than 9 samples for the band-pass, got {}", x.len()),
-        ));
-    }
-    Ok(sosfiltfilt_dyn(x.iter().copied(), &sos.sos))
+    crate::video::pulse::butter_filtfilt(x, 1, BAND_HZ, fps, "fps", "signal")
 }
 
 /// The one-sided periodogram's frequencies and powers (boxcar window, nfft = the next power
@@ -158,28 +134,9 @@ pub fn snr_db(x: &[f64], hr_label: f64, fps: f64) -> f64 {
     }
 }
 
-/// Pearson r of two equal-length signals (0 when either is constant).
+/// Pearson r of two signals over their common length (0 when either is constant).
 pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let (ma, mb) = (
-        a[..n].iter().sum::<f64>() / n as f64,
-        b[..n].iter().sum::<f64>() / n as f64,
-    );
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for k in 0..n {
-        let (x, y) = (a[k] - ma, b[k] - mb);
-        sab += x * y;
-        saa += x * x;
-        sbb += y * y;
-    }
-    if saa * sbb > 0.0 {
-        sab / (saa * sbb).sqrt()
-    } else {
-        0.0
-    }
+    crate::video::pulse::pearson(a, b).unwrap_or(0.0)
 }
 
 /// The maximum |r| between `pred` and `gt` rolled by every lag 0..n−1.

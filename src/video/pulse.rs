@@ -59,15 +59,31 @@ pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
 
 /// Zero-phase band-pass over [`BAND_HZ`] (order-6 Butterworth, forward-backward).
 pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
-    if fps <= 2.0 * BAND_HZ.1 {
+    let m = mean(x);
+    let centred: Vec<f64> = x.iter().map(|v| v - m).collect();
+    butter_filtfilt(&centred, 3, BAND_HZ, fps, "--fps", "video")
+}
+
+/// A Butterworth band-pass of `order` (per band edge) over `band` Hz at `fps`, applied forward
+/// and backward (second-order sections, odd extension of 3·(2·sections + 1) samples, as scipy's
+/// `sosfiltfilt`). `fps_field` and `what` name the frame rate and the signal in errors.
+pub fn butter_filtfilt(
+    x: &[f64],
+    order: usize,
+    band: (f64, f64),
+    fps: f64,
+    fps_field: &str,
+    what: &str,
+) -> Result<Vec<f64>> {
+    if !(fps.is_finite() && fps > 2.0 * band.1) {
         return Err(Error::invalid(
-            "--fps",
-            format!("a frame rate above {} Hz, got {fps}", 2.0 * BAND_HZ.1),
+            fps_field,
+            format!("a frame rate above {} Hz, got {fps}", 2.0 * band.1),
         ));
     }
     let DigitalFilter::Sos(sos) = butter_dyn(
-        3,
-        vec![BAND_HZ.0, BAND_HZ.1],
+        order,
+        vec![band.0, band.1],
         Some(FilterBandType::Bandpass),
         Some(false),
         Some(FilterOutputType::Sos),
@@ -78,16 +94,14 @@ pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
     let pad = 3 * (2 * sos.sos.len() + 1);
     if x.len() <= pad {
         return Err(Error::invalid(
-            "video",
+            what,
             format!(
                 "more than {pad} frames for the band-pass filter, got {}",
                 x.len()
             ),
         ));
     }
-    let m = mean(x);
-    let y = sosfiltfilt_dyn(x.iter().map(|v| v - m), &sos.sos);
-    Ok(y)
+    Ok(sosfiltfilt_dyn(x.iter().copied(), &sos.sos))
 }
 
 /// The raw (unfiltered) pulse trace of `method` from per-frame mean RGB.

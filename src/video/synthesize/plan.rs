@@ -74,7 +74,11 @@ pub fn typical_beat(p: &[f64], fps: f64) -> (f64, f64) {
     (median(&mut mids), 0.5 * median(&mut spans))
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The median of `v` (sorted in place; NaN for none).
+pub fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {

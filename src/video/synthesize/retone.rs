@@ -38,16 +38,7 @@ pub fn masked_median(values: &[f64], mask: &[bool]) -> f64 {
     if v.is_empty() {
         v = values.to_vec();
     }
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    crate::video::synthesize::plan::median(&mut v)
 }
 
 /// A Fitzpatrick type 1..=6 from `I`..`VI` or `1`..`6`.
