@@ -14,7 +14,7 @@ use crate::video::pulse::{HrEstimator, Method};
 use crate::video::synthesize::colour::{RgbTable, Spectral, map_ranges};
 use crate::video::synthesize::effects::Plan;
 use crate::video::synthesize::face::FacePlan;
-use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
+use crate::video::synthesize::plan::{Job, Modulation};
 use crate::video::synthesize::sources::Source;
 
 fn manifest_dir() -> PathBuf {
@@ -40,38 +40,20 @@ fn mesh_samples(dir: &Path, count: usize) -> Result<Vec<crate::simulate::Truth>>
 /// A `configs/video_face.toml` video of simulated sample `truth` at 30 fps from the shipped
 /// recording `recording`, ±5 % blood, 8-bit frames.
 fn face_job(out: PathBuf, recording: &str, truth: PathBuf, seed: u64, seconds: f64) -> Job {
+    let ppg = manifest_dir()
+        .join("data/ppg")
+        .join(format!("{recording}.csv"))
+        .display()
+        .to_string();
     Job {
-        out,
-        ppg: manifest_dir()
-            .join("data/ppg")
-            .join(format!("{recording}.csv"))
-            .display()
-            .to_string(),
-        ppg_rate: None,
         truth: Some(truth),
-        albedo: None,
-        checkpoint: None,
-        photo: None,
-        landmarks: None,
-        exposure: None,
-        photo_fit: Default::default(),
         scene: Some(manifest_dir().join("configs/video_face.toml")),
         seed: Some(seed),
-        fps: 30.0,
         seconds,
-        size: None,
         modulation: Modulation::Depth {
             depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
         },
-        bits: 8,
-        npy: false,
-        no_png: false,
-        encode: false,
-        path: RenderPath::Auto,
-        table_size: 128,
-        preset: None,
-        skin_type: None,
-        skin_level: None,
+        ..Job::new(out, ppg)
     }
 }
 

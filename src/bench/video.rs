@@ -13,7 +13,7 @@ use crate::simulate::{FITZPATRICK_NAMES, Simulator, fitzpatrick_group};
 use crate::video::pulse::{HrEstimator, METHODS, Method};
 use crate::video::synthesize::colour::{RgbTable, Spectral};
 use crate::video::synthesize::effects::Plan;
-use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
+use crate::video::synthesize::plan::{Job, Modulation};
 use crate::video::synthesize::sources::Source;
 
 #[derive(Debug, Clone, Serialize)]
@@ -262,31 +262,11 @@ pub fn pulse_round_trip(
     };
     let mut rows = Vec::new();
     let job = |out: PathBuf, ppg: String, scene: &str, seed: u64, modulation: Modulation| Job {
-        out,
-        ppg,
-        ppg_rate: None,
-        truth: None,
-        albedo: None,
-        checkpoint: None,
-        photo: None,
-        landmarks: None,
-        exposure: None,
-        photo_fit: Default::default(),
         scene: Some(configs.join(format!("{scene}.toml"))),
         seed: Some(seed),
-        fps: 30.0,
         seconds,
-        size: None,
         modulation,
-        bits: 8,
-        npy: false,
-        no_png: false,
-        encode: false,
-        path: RenderPath::Auto,
-        table_size: 128,
-        preset: None,
-        skin_type: None,
-        skin_level: None,
+        ..Job::new(out, ppg)
     };
     // The preset's default depth (the truth's manifest names the preset).
     let depth = Modulation::DefaultDepth;

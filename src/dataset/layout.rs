@@ -17,7 +17,7 @@ use crate::dataset::plan::VideoDraw;
 use crate::error::{Error, Result};
 use crate::physics::skin::Preset;
 use crate::scene::{CameraSpec, Exposure, Intensity, LightSpec, Mode, Noise, Scene, VideoEffects};
-use crate::video::synthesize::plan::{Job, Modulation, RenderPath};
+use crate::video::synthesize::plan::{Job, Modulation};
 
 /// Where videos are built before they are renamed into place.
 pub const STAGING: &str = ".staging";
@@ -97,31 +97,19 @@ pub fn scene_of(
 /// The `synthesize` job a video is (for its meta.json and the renderer's settings).
 pub fn job_of(c: &DatasetConfig, v: &VideoDraw, preset: Preset) -> Job {
     Job {
-        out: PathBuf::from(&v.subject),
-        ppg: serde_json::to_string(&v.ppg).unwrap_or_default(),
-        ppg_rate: None,
-        truth: None,
-        albedo: None,
-        checkpoint: None,
-        photo: None,
-        landmarks: None,
-        exposure: None,
-        photo_fit: Default::default(),
-        scene: None,
         seed: Some(v.seed),
         fps: c.fps,
         seconds: c.seconds,
-        size: None,
         modulation: Modulation::DefaultDepth,
-        bits: 8,
         npy: c.npy,
         no_png: !c.layouts.contains(&LayoutName::Biofacenet),
-        encode: false,
-        path: RenderPath::Auto,
-        table_size: 128,
         preset: Some(preset),
         skin_type: Some(v.skin_type),
         skin_level: Some(v.skin_level_at),
+        ..Job::new(
+            PathBuf::from(&v.subject),
+            serde_json::to_string(&v.ppg).unwrap_or_default(),
+        )
     }
 }
 

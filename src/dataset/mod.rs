@@ -161,23 +161,35 @@ fn claim_out(c: &DatasetConfig, opts: &Options, videos: usize) -> Result<()> {
     crate::io::write_json(&path, &record)
 }
 
-/// The face of identity `k`: simulated in the mesh layout, or a photo unwrapped and decomposed.
-fn face(plan: &Plan, k: usize, c: &DatasetConfig, opts: &Options) -> Result<Face> {
-    let scene = crate::scene::Scene {
-        spectral: crate::scene::Spectral {
-            preset: c.preset,
+/// The simulator of a dataset's simulated identities: built once, in the mesh layout.
+struct Faces {
+    sim: crate::simulate::Simulator,
+    scene: crate::scene::Scene,
+}
+
+impl Faces {
+    fn new(c: &DatasetConfig) -> Result<Self> {
+        let scene = crate::scene::Scene {
+            spectral: crate::scene::Spectral {
+                preset: c.preset,
+                ..Default::default()
+            },
             ..Default::default()
-        },
-        ..Default::default()
-    };
+        };
+        let sim = crate::simulate::Simulator::new(c.size, &scene)?
+            .with_layout(crate::simulate::Layout::Mesh)?;
+        Ok(Self { sim, scene })
+    }
+}
+
+/// The face of identity `k`: simulated in the mesh layout, or a photo unwrapped and decomposed.
+fn face(plan: &Plan, k: usize, faces: &Faces, opts: &Options) -> Result<Face> {
     match &plan.identities[k].source {
         IdentitySource::Simulated { seed, index } => {
-            let sim = crate::simulate::Simulator::new(c.size, &scene)?
-                .with_layout(crate::simulate::Layout::Mesh)?;
-            let sample = sim.sample(*seed, *index)?;
+            let sample = faces.sim.sample(*seed, *index)?;
             Ok(Face {
                 identity: k,
-                source: Source::from_sample(&sample, c.size, &scene)?,
+                source: Source::from_sample(&sample, faces.sim.size, &faces.scene)?,
                 photo: None,
             })
         }
@@ -273,6 +285,7 @@ pub fn run(opts: &Options) -> Result<Summary> {
         .collect::<Result<_>>()?;
     let (mut made, mut skipped, mut labs) = (0, 0, Vec::new());
     let mut cache: Option<Face> = None;
+    let faces = Faces::new(&c)?;
     for &i in &mine {
         let v = &plan.videos[i];
         let meta_path = layout::final_dir(&opts.out, c.layouts[0], &v.subject).join("meta.json");
@@ -285,7 +298,7 @@ pub fn run(opts: &Options) -> Result<Summary> {
             continue;
         }
         if cache.as_ref().is_none_or(|f| f.identity != v.identity) {
-            cache = Some(face(&plan, v.identity, &c, opts)?);
+            cache = Some(face(&plan, v.identity, &faces, opts)?);
         }
         let f = cache
             .as_ref()

@@ -236,6 +236,41 @@ pub struct Job {
     pub skin_level: Option<f64>,
 }
 
+impl Job {
+    /// A job writing `out` from the PPG `ppg`, every other field at its default (the manifest's
+    /// and the CLI's): no source yet, 30 fps, 70 s, depth modulation, 8-bit PNG frames, the
+    /// table path.
+    pub fn new(out: PathBuf, ppg: String) -> Self {
+        Self {
+            out,
+            ppg,
+            ppg_rate: None,
+            truth: None,
+            albedo: None,
+            checkpoint: None,
+            photo: None,
+            landmarks: None,
+            exposure: None,
+            photo_fit: PhotoFit::default(),
+            scene: None,
+            seed: None,
+            fps: default_fps(),
+            seconds: default_seconds(),
+            size: None,
+            modulation: default_modulation(),
+            bits: default_bits(),
+            npy: false,
+            no_png: false,
+            encode: false,
+            path: default_path(),
+            table_size: default_table(),
+            preset: None,
+            skin_type: None,
+            skin_level: None,
+        }
+    }
+}
+
 fn default_fps() -> f64 {
     30.0
 }
