@@ -132,14 +132,16 @@ pub enum DecompositionCamera {
 /// The camera of a decomposition's video unless the scene says (`[video] decomposition_camera`).
 pub const DEFAULT_DECOMPOSITION_CAMERA: &str = "Nokia N900";
 
-/// Exposure set once per video (a locked auto-exposure): one gain so the mean skin luminance
-/// of the unmodulated face is `target` (linear), before noise, so a longer exposure collects
-/// more photons. At most `max_gain`.
+/// Exposure set once per video (a locked auto-exposure): one gain so the metered linear
+/// luminance of the unmodulated frame 0 is `target`, before noise, so a longer exposure
+/// collects more photons. At most `max_gain`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Exposure {
     pub target: f64,
     pub max_gain: f64,
+    /// What the meter reads: `frame` (the default) or `skin`.
+    pub meter: Meter,
 }
 
 impl Default for Exposure {
@@ -147,8 +149,24 @@ impl Default for Exposure {
         Self {
             target: 0.18,
             max_gain: 64.0,
+            meter: Meter::Frame,
         }
     }
+}
+
+/// Where a locked auto-exposure meters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Meter {
+    /// The whole rendered frame, centre-weighted (a Gaussian of σ = a third of the side
+    /// about the centre), as a webcam meters: a dark face in a lit room stays darker than the
+    /// room. The mean of an 18 % grey scene renders at 0.18. A UV frame (no `[render]`) has no
+    /// scene around the skin and meters on the skin.
+    #[default]
+    Frame,
+    /// The skin's mean luminance (every skin tone rendered at the same brightness: the
+    /// exposure before the `meter` field existed).
+    Skin,
 }
 
 /// Sensor noise in linear camera values: shot (Poisson, as a Gaussian of variance v / full

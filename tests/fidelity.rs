@@ -60,3 +60,35 @@ fn the_paper_preset_is_the_one_that_misses() {
             .any(|g| !g.within.iter().all(|&w| w))
     );
 }
+
+#[test]
+fn frames_show_the_skin_tone_against_a_grey_card() {
+    // Issue 33: rendered, exposed, 8-bit frames in front of an 18 % grey card. The skin's
+    // CIELAB against the card lies in every group's measured range, and metered on the whole
+    // frame a darker type renders darker, where metered on the skin every type comes out alike.
+    use biofacenet::bench::tone;
+    let rows = tone::frame_rows(Preset::Layered, 6, 64).unwrap();
+    for g in tone::frame_groups(&rows) {
+        let m = MEASURED.iter().find(|m| m.name == g.group).unwrap();
+        assert!(
+            g.within.iter().all(|&w| w),
+            "{}: L*a*b* {:?} against the card, outside L* {:?} a* {:?} b* {:?}",
+            g.group,
+            g.lab_vs_grey,
+            m.l,
+            m.a,
+            m.b
+        );
+    }
+    let (first, last) = (&rows[0], &rows[5]);
+    let spread = |f: fn(&tone::FrameTone) -> f64| f(first) - f(last);
+    assert!(spread(|r| r.l_skin_meter).abs() < 1.0, "{rows:?}");
+    assert!(spread(|r| r.l_frame_meter) > 4.0, "{rows:?}");
+    assert!(
+        spread(|r| r.l_frame_meter_half) > spread(|r| r.l_frame_meter) + 5.0,
+        "{rows:?}"
+    );
+    for w in rows.windows(2) {
+        assert!(w[1].l_frame_meter < w[0].l_frame_meter, "{rows:?}");
+    }
+}

@@ -12,6 +12,7 @@ pub mod face;
 pub mod fidelity;
 pub mod ops;
 pub mod rppg;
+pub mod tone;
 pub mod video;
 
 use std::path::Path;
@@ -86,6 +87,11 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
                 rows.extend(fidelity::preset_rows(p, per_type, size)?);
             }
             print!("{}", fidelity::markdown(&rows));
+            let mut frames = Vec::new();
+            for p in [Preset::Paper, Preset::Bioface, Preset::Layered] {
+                frames.extend(tone::frame_rows(p, per_type, size)?);
+            }
+            print!("\n{}", tone::markdown(&frames));
             let png = a.out.join("fidelity.png");
             let json = a.out.join("fidelity.json");
             if !a.force && (png.exists() || json.exists()) {
@@ -103,6 +109,7 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
                 &json,
                 &serde_json::json!({
                     "rows": rows, "groups": fidelity::groups(&rows),
+                    "frames": frames, "frame_groups": tone::frame_groups(&frames),
                     "light": "D65", "camera": "PCA mean (b = 0)", "per_type": per_type, "size": size,
                     "seed": 2026, "versions": crate::io::versions(),
                 }),

@@ -133,8 +133,11 @@ pub struct SceneDraws {
     /// Intensity flicker amplitude and frequency (amplitude 0: none).
     pub flicker: Range,
     pub flicker_hz: Range,
-    /// Locked auto-exposure: the skin's mean linear luminance.
+    /// Locked auto-exposure: the metered linear luminance of frame 0.
     pub exposure_target: Range,
+    /// Where the exposure meters: `frame` (centre-weighted, as a webcam; the default) or
+    /// `skin` (every skin tone at the same brightness).
+    pub meter: crate::scene::Meter,
     /// Sensor noise: electrons at full scale, read noise in electrons.
     pub full_well_e: Range,
     pub read_e: Range,
@@ -156,6 +159,7 @@ impl Default for SceneDraws {
             flicker: [0.0, 0.0],
             flicker_hz: [1.0, 1.0],
             exposure_target: [0.18, 0.18],
+            meter: crate::scene::Meter::Frame,
             full_well_e: [10_000.0, 10_000.0],
             read_e: [10.0, 10.0],
             motion_step_deg: [0.15, 0.15],

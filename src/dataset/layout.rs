@@ -66,6 +66,7 @@ pub fn scene_of(
         motion: None,
         exposure: Some(Exposure {
             target: v.exposure_target,
+            meter: c.scene.meter,
             ..Default::default()
         }),
         decomposition_camera: None,

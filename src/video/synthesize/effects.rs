@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::physics::image::{Srgb8, linear_to_srgb};
 use crate::random::{Generator, QuantileNormal, fast_normal};
-use crate::scene::VideoEffects;
+use crate::scene::{Meter, VideoEffects};
 use crate::simulate::normal;
 use crate::video::synthesize::colour::Colour;
 use crate::video::synthesize::face::FacePlan;
@@ -26,6 +26,22 @@ pub struct Plan<'a> {
     pub exposure_gain: f64,
     /// The face mesh render (`[render]`); None: the UV map is the frame.
     pub face: Option<FacePlan>,
+}
+
+/// A frame's centre-weighted luminance: Σ w·Y and Σ w over a side × side linear RGB frame,
+/// w a Gaussian of σ = side / 3 about the centre (`Meter::Frame`): the corners count a tenth
+/// of the centre, the edges' midpoints a third.
+pub fn centre_weighted(rgb: &[f64], side: usize) -> (f64, f64) {
+    let c = (side as f64 - 1.0) / 2.0;
+    let inv = 1.0 / (2.0 * (side as f64 / 3.0).powi(2));
+    let (mut yw, mut w) = (0.0, 0.0);
+    for (k, p) in rgb.chunks_exact(3).enumerate() {
+        let (x, y) = ((k % side) as f64 - c, (k / side) as f64 - c);
+        let wk = (-(x * x + y * y) * inv).exp();
+        yw += wk * (0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]);
+        w += wk;
+    }
+    (yw, w)
 }
 
 impl<'a> Plan<'a> {
@@ -81,13 +97,25 @@ impl<'a> Plan<'a> {
         self.face.as_ref().map_or(self.source.size, |f| f.spec.size)
     }
 
-    /// Set the exposure gain from the unmodulated face (a no-op without `[video.exposure]`).
+    /// Set the exposure gain from the unmodulated frame 0 as `[video.exposure] meter` says (a
+    /// no-op without `[video.exposure]`).
     pub fn expose<L: Colour + ?Sized>(&mut self, lookup: &L) {
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
             let luminance = |c: &[f64]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
             match &self.face {
+                Some(face) if e.meter == Meter::Frame => {
+                    // The whole of frame 0 at the unmodulated blood, centre-weighted.
+                    let f = face.frame(0, src, 1.0, lookup);
+                    let (yw, w) = centre_weighted(&f.rgb, face.spec.size);
+                    self.exposure_gain = if yw > 0.0 {
+                        (e.target * w / yw).min(e.max_gain)
+                    } else {
+                        e.max_gain
+                    };
+                    return;
+                }
                 Some(face) => {
                     // The rendered, shaded face of frame 0 at the unmodulated blood.
                     let f = face.frame(0, src, 1.0, lookup);
