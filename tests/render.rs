@@ -33,6 +33,7 @@ fn renderer(m: &Mesh, camera: Camera, side: usize) -> Renderer<'_> {
         background: [0.0; 3],
         background_image: None,
         non_skin: [0.0; 3],
+        features: false,
     }
 }
 
@@ -289,4 +290,51 @@ fn pixels_off_the_mesh_show_the_background_image() {
         }
     }
     assert!(off > 100 && on > 10, "{off} off, {on} on the mesh");
+}
+
+#[test]
+fn the_face_has_eyes_brows_and_a_mouth_that_are_not_skin() {
+    // Issue 33: eyeballs in the eye openings, a dark mouth and eyebrows, none of them skin.
+    use biofacenet::render::spec::RenderSpec;
+    use biofacenet::scene::Scene;
+    use biofacenet::simulate::{Layout, Simulator};
+    use biofacenet::video::synthesize::face::FacePlan;
+    use biofacenet::video::synthesize::sources::Source;
+    let scene = Scene::default();
+    let sim = Simulator::new(64, &scene)
+        .unwrap()
+        .with_layout(Layout::Mesh)
+        .unwrap();
+    let sample = sim.sample(7, 2).unwrap();
+    let source = Source::from_sample(&sample, 64, &scene).unwrap();
+    let skin = |_m: f64, _b: f64| [0.2, 0.15, 0.12];
+    let render = |features: bool| {
+        let spec = RenderSpec {
+            size: 128,
+            sh: ShSpec::Preset("ambient".into()),
+            features,
+            ..Default::default()
+        };
+        FacePlan::new(&spec, 1, 0)
+            .unwrap()
+            .frame(0, &source, 1.0, &skin)
+    };
+    let (with, without) = (render(true), render(false));
+    let count = |f: &biofacenet::render::Frame, p: &dyn Fn(&[f64]) -> bool| {
+        f.rgb.chunks_exact(3).filter(|c| p(c)).count()
+    };
+    // Sclera: brighter than the skin; only with the features.
+    let sclera = |c: &[f64]| c[0] > 0.3 && c[1] > 0.28;
+    assert_eq!(count(&without, &sclera), 0);
+    assert!(count(&with, &sclera) >= 10, "{}", count(&with, &sclera));
+    // Pupils, lashes, brows: darker than the skin and every non-skin part before.
+    let dark = |c: &[f64]| c[0] < 0.014 && c[0] > 0.0;
+    assert!(count(&with, &dark) > count(&without, &dark) + 50);
+    // The brows left the skin mask; nothing else did.
+    let skin_px = |f: &biofacenet::render::Frame| f.skin.iter().filter(|&&s| s).count();
+    let (a, b) = (skin_px(&with), skin_px(&without));
+    assert!(a < b && a as f64 > 0.95 * b as f64, "{a} vs {b}");
+    for (k, (&s1, &s0)) in with.skin.iter().zip(&without.skin).enumerate() {
+        assert!(!s1 || s0, "pixel {k} became skin");
+    }
 }

@@ -298,8 +298,8 @@ pub fn contact_sheet(out: &Path) -> Result<PathBuf> {
         .render
         .clone()
         .ok_or_else(|| Error::Internal("[render]".into()))?;
-    // Black behind each face: the sheet exposes every face alone, the background with it.
-    spec.background = [0.0; 3];
+    // An 18 % grey room behind each face, each exposed as a webcam would, on the whole frame.
+    spec.background = [0.18; 3];
     let sim = Simulator::new(128, &Scene::default())?.with_layout(Layout::Mesh)?;
     let poses = [
         Pose::default(),
@@ -322,17 +322,13 @@ pub fn contact_sheet(out: &Path) -> Result<PathBuf> {
         let sample = sim.sample(2027, ty)?;
         let source = Source::from_sample(&sample, 128, &scene)?;
         let spectral = Spectral::new(&source, scene.spectral.preset)?;
-        // Each face exposed alone (its skin's mean linear luminance 0.18, as the webcam scene).
+        // Each frame metered as the webcam scene meters (`meter = "frame"`, target 0.18).
         let look = |m: f64, b: f64| spectral.rgb(m, b);
         for (row, pose) in poses.iter().enumerate() {
             plan.poses = vec![*pose];
             let f = plan.frame(0, &source, 1.0, &look);
-            let (mut y, mut cnt) = (0.0, 0usize);
-            for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
-                y += 0.2126 * f.rgb[k * 3] + 0.7152 * f.rgb[k * 3 + 1] + 0.0722 * f.rgb[k * 3 + 2];
-                cnt += 1;
-            }
-            let gain = (0.18 / (y / cnt.max(1) as f64).max(1e-6)).min(64.0);
+            let (yw, w) = crate::video::synthesize::effects::centre_weighted(&f.rgb, side);
+            let gain = (0.18 * w / yw.max(1e-9)).min(64.0);
             for py in 0..side {
                 for px in 0..side {
                     let k = (py * side + px) * 3;

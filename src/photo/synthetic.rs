@@ -62,6 +62,7 @@ pub fn render_photo(
         background: [0.05, 0.05, 0.05],
         background_image: None,
         non_skin: [0.02, 0.015, 0.015],
+        features: false,
     };
     let frame = r.shade(&r.fragments(pose), sh, &|u, v| albedo.at(u, v));
     let rgb = frame

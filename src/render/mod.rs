@@ -9,6 +9,7 @@
 //! Imports only the plumbing and `physics` (the sRGB curve); `scene` holds its `[render]`
 //! table and `video::synthesize` drives it.
 
+pub mod features;
 pub mod mesh;
 pub mod pose;
 pub mod raster;
@@ -99,9 +100,22 @@ pub struct Renderer<'a> {
     pub background_image: Option<&'a [f64]>,
     /// The shading of pixels the mesh covers where the albedo has no skin (eyes, mouth).
     pub non_skin: [f64; 3],
+    /// The canonical layout's eyeballs, mouth interior and eyebrows (`features`) in place of
+    /// `non_skin` where they are.
+    pub features: bool,
 }
 
 impl Renderer<'_> {
+    /// The albedo of a covered sample off the skin at `uv`.
+    #[inline]
+    fn non_skin_at(&self, [u, v]: [f64; 2]) -> [f64; 3] {
+        if self.features {
+            features::albedo(u, v).unwrap_or(self.non_skin)
+        } else {
+            self.non_skin
+        }
+    }
+
     /// The posed mesh rasterised on the supersampled grid, and the posed normals.
     pub fn fragments(&self, pose: &Pose) -> (Fragments, Vec<[f64; 3]>) {
         let mut out = (Fragments::empty(), Vec::new());
@@ -223,7 +237,7 @@ impl Renderer<'_> {
                     samples.facing[j],
                 )
             } else {
-                let a = self.non_skin;
+                let a = self.non_skin_at(samples.uv[j]);
                 (
                     [a[0] * shading[0], a[1] * shading[1], a[2] * shading[2]],
                     false,
@@ -248,7 +262,11 @@ impl Renderer<'_> {
             skin.resize(n * n, false);
             for (j, &q) in samples.order.iter().enumerate() {
                 let (on, shading) = (on_skin[j], samples.shading[j]);
-                let a = if on { colours[j] } else { self.non_skin };
+                let a = if on {
+                    colours[j]
+                } else {
+                    self.non_skin_at(samples.uv[j])
+                };
                 let p = q as usize;
                 for c in 0..3 {
                     rgb[p * 3 + c] = 0.0 + a[c] * shading[c] * weight;

@@ -144,6 +144,7 @@ mod tests {
                 background: [0.0; 3],
                 background_image: None,
                 non_skin: [0.0; 3],
+                features: false,
             };
             let pose = Pose {
                 yaw_deg: yaw,

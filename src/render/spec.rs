@@ -49,6 +49,10 @@ pub struct RenderSpec {
     /// Slow light drift: the light's direction (the SH band-1 coefficients) turns by this
     /// many degrees about the vertical axis over the video; 0: none.
     pub light_drift_deg: f64,
+    /// Eyeballs (sclera, iris, pupil) in the eye openings, the mouth's dark interior and
+    /// eyebrows, each with its own colour and no pulse (`render::features`; the embedded mesh's
+    /// layout only). false: the openings one dark colour and the brows skin, as before issue 33.
+    pub features: bool,
 }
 
 impl Default for RenderSpec {
@@ -66,6 +70,7 @@ impl Default for RenderSpec {
             sh: ShSpec::default(),
             motion: None,
             light_drift_deg: 0.0,
+            features: true,
         }
     }
 }

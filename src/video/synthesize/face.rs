@@ -87,6 +87,7 @@ impl FacePlan {
             background: self.spec.background,
             background_image: self.background.as_deref(),
             non_skin: NON_SKIN,
+            features: self.spec.features && self.spec.mesh.is_none(),
         }
     }
 
@@ -126,8 +127,22 @@ impl FacePlan {
                 &mut s.fblood,
                 &mut s.on_skin,
             );
+            if self.spec.features && self.spec.mesh.is_none() {
+                // The eyebrows are hair: no skin, no pulse.
+                for (on, uv) in s.on_skin.iter_mut().zip(&s.samples.uv) {
+                    *on &= !crate::render::features::in_brow(uv[0], uv[1]);
+                }
+            }
             let (fmel, fblood, on_skin) = (&s.fmel, &s.fblood, &s.on_skin);
             lookup.rgb_scaled(fmel, fblood, scale, &mut s.colours);
+            if self.spec.features && self.spec.mesh.is_none() {
+                for (c, uv) in s.colours.iter_mut().zip(&s.samples.uv) {
+                    let o = crate::render::features::occlusion(uv[0], uv[1]);
+                    if o < 1.0 {
+                        *c = c.map(|v| v * o);
+                    }
+                }
+            }
             r.compose(&s.samples, &s.colours, on_skin)
         })
     }
