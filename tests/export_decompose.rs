@@ -483,3 +483,128 @@ fn a_decompositions_video_is_recorded_by_a_real_sensor() {
         assert!(!out.exists(), "nothing left for {name}");
     }
 }
+
+/// Issue 33: a photo-anchored video is the photo's own pixels. Frame 0, at the photo's pose,
+/// is the photo (box-filtered to the frame) to ≥ 40 dB; as the head turns the face moves and
+/// the far background stays; `--photo-video render` still draws the albedo on the mesh.
+#[test]
+fn an_anchored_video_keeps_the_photos_pixels() {
+    use biofacenet::physics::image::{linear_to_srgb8, srgb_to_linear};
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tiny_run(tmp.path());
+    let scene = tmp.path().join("scene.toml");
+    std::fs::write(
+        &scene,
+        "[video]\nquantize_bits = 8\n[render]\nsize = 128\n[render.motion]\nstep_deg = 1.5\nmax_deg = 10.0\nstep_cm = 0.0\nmax_cm = 0.0\n",
+    )
+    .unwrap();
+    let synth = |out: &Path, extra: &[&str]| {
+        bin()
+            .args(["synthesize", "--photo", &sample("astronaut.png")])
+            .args(["--landmarks", &sample("astronaut_landmarks.csv")])
+            .arg("--checkpoint")
+            .arg(&run)
+            .args(["--ppg", "synthetic:hr=72", "--seconds", "3", "--fps", "10"])
+            .arg("--scene")
+            .arg(&scene)
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .assert()
+            .success();
+    };
+    let out = tmp.path().join("anchored");
+    synth(&out, &[]);
+    // The photo box-filtered to 128² in linear RGB, encoded as the frames are.
+    let photo = image::open(sample("astronaut.png")).unwrap().to_rgb8();
+    let (w, n) = (photo.width() as usize, 128usize);
+    let k = w / n;
+    let mut expected = vec![0u8; n * n * 3];
+    for y in 0..n {
+        for x in 0..n {
+            for c in 0..3 {
+                let mut acc = 0.0;
+                for dy in 0..k {
+                    for dx in 0..k {
+                        let p = photo.get_pixel((x * k + dx) as u32, (y * k + dy) as u32);
+                        acc += srgb_to_linear(p[c] as f64 / 255.0);
+                    }
+                }
+                expected[(y * n + x) * 3 + c] = linear_to_srgb8(acc / (k * k) as f64);
+            }
+        }
+    }
+    let frame = |i: usize| {
+        image::open(out.join("frames").join(format!("frame_{i:05}.png")))
+            .unwrap()
+            .to_rgb8()
+            .into_raw()
+    };
+    let psnr = |a: &[u8], b: &[u8], rows: std::ops::Range<usize>, cols: std::ops::Range<usize>| {
+        let (mut se, mut cnt) = (0.0, 0usize);
+        for y in rows {
+            for x in cols.clone() {
+                for c in 0..3 {
+                    let i = (y * n + x) * 3 + c;
+                    se += (a[i] as f64 - b[i] as f64).powi(2);
+                    cnt += 1;
+                }
+            }
+        }
+        10.0 * (255.0f64.powi(2) / (se / cnt as f64).max(1e-12)).log10()
+    };
+    let f0 = frame(0);
+    let whole = psnr(&f0, &expected, 0..n, 0..n);
+    assert!(whole >= 40.0, "frame 0 against the photo: {whole:.1} dB");
+    // The frame whose yaw is farthest from the photo's.
+    let poses = std::fs::read_to_string(out.join("poses.csv")).unwrap();
+    let yaws: Vec<f64> = poses
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    let far = (0..yaws.len())
+        .max_by(|&a, &b| {
+            (yaws[a] - yaws[0])
+                .abs()
+                .total_cmp(&(yaws[b] - yaws[0]).abs())
+        })
+        .unwrap();
+    assert!((yaws[far] - yaws[0]).abs() > 3.0, "{yaws:?}");
+    let turned = frame(far);
+    // The face (the photo's upper middle) moved; the bottom corners, far from it, did not.
+    let face = psnr(&turned, &expected, 5..45, 40..90);
+    assert!(face < 32.0, "the face did not move: {face:.1} dB");
+    for cols in [0..16, n - 16..n] {
+        let corner = psnr(&turned, &expected, n - 16..n, cols.clone());
+        assert!(corner > 40.0, "corner {cols:?}: {corner:.1} dB");
+    }
+    let rendered = tmp.path().join("rendered");
+    synth(&rendered, &["--photo-video", "render"]);
+    let r0 = image::open(rendered.join("frames/frame_00000.png"))
+        .unwrap()
+        .to_rgb8()
+        .into_raw();
+    assert!(psnr(&r0, &expected, 0..n, 0..n) < 20.0);
+    // A photo that is not square exits 2 naming it, and leaves nothing.
+    let wide = tmp.path().join("wide.png");
+    image::imageops::crop_imm(&photo, 0, 0, 512, 400)
+        .to_image()
+        .save(&wide)
+        .unwrap();
+    let bad = tmp.path().join("bad");
+    let r = bin()
+        .args(["synthesize", "--photo"])
+        .arg(&wide)
+        .args(["--landmarks", &sample("astronaut_landmarks.csv")])
+        .arg("--checkpoint")
+        .arg(&run)
+        .args(["--ppg", "synthetic:hr=72", "--seconds", "1", "--out"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("square") && err.contains("wide.png"), "{err}");
+    assert!(!bad.exists());
+}

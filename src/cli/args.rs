@@ -285,6 +285,12 @@ pub struct SynthesizeArgs {
     /// colour as it is (the paper's L2 alone).
     #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Paper)]
     pub photo_fit: crate::video::synthesize::plan::PhotoFit,
+    /// What the photo's video is made of: `anchored` (default) keeps the photo's own pixels,
+    /// moved by the head motion through the fitted mesh, and changes only the skin's colour by
+    /// the pulse; `render` draws the decomposed albedo on the mesh in front of the scene's
+    /// background.
+    #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoVideo::Anchored)]
+    pub photo_video: crate::video::synthesize::plan::PhotoVideo,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     #[arg(long, default_value_t = 70.0)]

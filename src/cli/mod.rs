@@ -189,6 +189,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         checkpoint: a.checkpoint,
         exposure: a.photo.is_some().then_some(a.exposure),
         photo_fit: a.photo_fit,
+        photo_video: a.photo_video,
         photo: a.photo,
         landmarks: a.landmarks,
         scene: a.scene,

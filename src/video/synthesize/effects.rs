@@ -26,6 +26,9 @@ pub struct Plan<'a> {
     pub exposure_gain: f64,
     /// The face mesh render (`[render]`); None: the UV map is the frame.
     pub face: Option<FacePlan>,
+    /// A photo-anchored video: the photo's pixels warped, the skin's colour pulsing (over
+    /// `face`, which it replaces).
+    pub anchor: Option<crate::video::synthesize::anchor::Anchor>,
 }
 
 /// A frame's centre-weighted luminance: Σ w·Y and Σ w over a side × side linear RGB frame,
@@ -89,17 +92,26 @@ impl<'a> Plan<'a> {
             intensity,
             exposure_gain: 1.0,
             face: None,
+            anchor: None,
         }
     }
 
     /// The frames' side in pixels.
     pub fn side(&self) -> usize {
+        if let Some(a) = &self.anchor {
+            return a.side;
+        }
         self.face.as_ref().map_or(self.source.size, |f| f.spec.size)
     }
 
     /// Set the exposure gain from the unmodulated frame 0 as `[video.exposure] meter` says (a
     /// no-op without `[video.exposure]`).
     pub fn expose<L: Colour + ?Sized>(&mut self, lookup: &L) {
+        if self.anchor.is_some() {
+            // The photo was exposed when it was taken.
+            self.exposure_gain = 1.0;
+            return;
+        }
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
             let (mut y, mut n) = (0.0, 0usize);
@@ -143,12 +155,16 @@ impl<'a> Plan<'a> {
     /// Frame `k` as encoded sRGB values in [0, 1], [side²·3], and its skin mask when the
     /// face is rendered on a mesh.
     pub fn frame<L: Colour + ?Sized>(&self, k: usize, lookup: &L) -> (Vec<f32>, Option<Vec<bool>>) {
-        let (linear, mask) = match &self.face {
-            Some(face) => {
+        let (linear, mask) = match (&self.anchor, &self.face) {
+            (Some(a), _) => {
+                let f = a.frame(k, self.source, self.scale[k], lookup);
+                (f.rgb, Some(f.skin))
+            }
+            (None, Some(face)) => {
                 let f = face.frame(k, self.source, self.scale[k], lookup);
                 (f.rgb, Some(f.skin))
             }
-            None => (self.uv_frame(k, lookup), None),
+            (None, None) => (self.uv_frame(k, lookup), None),
         };
         (self.encode(k, linear), mask)
     }

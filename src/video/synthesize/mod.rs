@@ -14,6 +14,7 @@
 //! scene's `[render]`: the albedo drawn on a face mesh, posed and SH-shaded), `photo` (`--photo`:
 //! unwrap, decompose, and the photo's pose and light for the render) and `output` (the files).
 
+pub mod anchor;
 pub mod colour;
 pub mod effects;
 pub mod face;
@@ -35,7 +36,9 @@ use crate::video::synthesize::effects::{Plan, video_mask};
 use crate::video::synthesize::output::{
     Report, write_frames, write_mask, write_npy, write_ppg_csv,
 };
-use crate::video::synthesize::plan::{BEAT_WINDOW_S, Job, RenderPath, blood_scale, typical_beat};
+use crate::video::synthesize::plan::{
+    BEAT_WINDOW_S, Job, PhotoVideo, RenderPath, blood_scale, typical_beat,
+};
 use crate::video::synthesize::sources::Source;
 
 /// A job's frame rate, duration and bit depth, checked.
@@ -163,6 +166,20 @@ pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> 
     };
     check_job(job)?;
     scene.spectral.preset = job_preset(job, &scene)?;
+    if let (Some(photo), PhotoVideo::Anchored) = (&job.photo, job.photo_video) {
+        // Before the decomposition: an anchored video's frames are the (square) photo's.
+        let (w, h) = image::image_dimensions(photo)
+            .map_err(|e| Error::input(photo, format!("a PNG or JPEG photo ({e})")))?;
+        if w != h {
+            return Err(Error::invalid(
+                "--photo",
+                format!(
+                    "a square photo for an anchored video (the frames are square), got {w}×{h} in {}; crop it, or use --photo-video render",
+                    photo.display()
+                ),
+            ));
+        }
+    }
     let (mut source, start) = job_source(job, &scene, backend)?;
     if let Some(s) = &start {
         // A photo's video is a rendered face, lit as the photo was.
@@ -249,6 +266,17 @@ pub fn render(
             face.start_at(pose);
         }
         plan.face = Some(face);
+        if let (Some(s), Some(photo), PhotoVideo::Anchored) = (start, &job.photo, job.photo_video) {
+            let fit = &s.unwrapped.fit;
+            plan.anchor = Some(anchor::Anchor::new(
+                &crate::photo::unwrap::Photo::load(photo)?,
+                (fit.pose, fit.px_per_cm),
+                s.sh,
+                spec,
+                frames,
+                seed,
+            )?);
+        }
     }
     // The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode,
     // each its own monomorphised render loop.

@@ -172,6 +172,18 @@ pub enum PhotoFit {
     Colour,
 }
 
+/// What a `synthesize --photo` video is made of.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PhotoVideo {
+    /// The photo's own pixels warped by the head motion through the fitted mesh, the skin's
+    /// colour moved by the pulse (`synthesize::anchor`).
+    #[default]
+    Anchored,
+    /// The decomposed albedo rendered on the mesh (a face on the scene's background).
+    Render,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Job {
@@ -198,6 +210,9 @@ pub struct Job {
     /// How a photo's albedo is decomposed.
     #[serde(default)]
     pub photo_fit: PhotoFit,
+    /// What a photo's video is made of.
+    #[serde(default)]
+    pub photo_video: PhotoVideo,
     #[serde(default)]
     pub scene: Option<PathBuf>,
     #[serde(default)]
@@ -252,6 +267,7 @@ impl Job {
             landmarks: None,
             exposure: None,
             photo_fit: PhotoFit::default(),
+            photo_video: PhotoVideo::default(),
             scene: None,
             seed: None,
             fps: default_fps(),

@@ -1,0 +1,274 @@
+//! Photo-anchored video (`synthesize --photo`, `--photo-video anchored`, the default): every
+//! frame is the photo's own pixels — hair, eyes, teeth, beard, clothes, room — moved by the head
+//! motion through the fitted mesh, and only the skin's colour changed, by the ratio of the skin
+//! rendered at frame t to the skin rendered at rest under the photo's light:
+//!
+//!   out(p) = photo(x₀(p)) · [c(fmel, fblood · s_t) · S(n_t)] / [c(fmel, fblood) · S(n₀)]
+//!
+//! on skin, `photo(x₀(p))` elsewhere. x₀(p) is where the point of the mesh seen at p lay in the
+//! photo (the barycentrics of p's triangle at frame t applied to that triangle's corners at
+//! rest: a warp of the mesh's triangles); c the skin colour of the maps (the decoder), S the SH
+//! shading of the photo's light at the point's normal now and at rest. Off the mesh, each pixel
+//! follows the face's motion by a displacement interpolated from the vertices' (inverse squared
+//! distance, on a 17 × 17 grid) that falls off with the distance from the face (a Gaussian of
+//! half the face's height): hair and collar move with the head, the far room stays still.
+//! Skin is where the decomposition's mask is skin, off the eye and mouth openings and the brows
+//! (`render::features`: the mesh's landmarks place them), facing the camera. At rest and at
+//! s = 1 every ratio is 1 and a frame is the photo itself. The photo must be square (the frames
+//! are); it is box-filtered to the frame's side.
+
+use crate::error::{Error, Result};
+use crate::photo::unwrap::Photo;
+use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
+use crate::render::pose::{Pose, rotate, walk};
+use crate::render::raster::NONE;
+use crate::render::sh::{Coefficients, basis, deca_constants};
+use crate::render::spec::RenderSpec;
+use crate::render::{Camera, Frame, Renderer};
+use crate::video::synthesize::colour::Colour;
+use crate::video::synthesize::maps::sample_maps;
+use crate::video::synthesize::sources::Source;
+
+/// The displacement grid's nodes per side.
+const GRID: usize = 17;
+
+/// What stays fixed across an anchored video.
+pub struct Anchor {
+    pub side: usize,
+    /// The photo at the frame's side, linear RGB [side²·3].
+    pub photo: Photo,
+    pub mesh: Mesh,
+    pub camera: Camera,
+    pub sh: Coefficients,
+    /// Each frame's pose (the photo's, moved by `[render.motion]`).
+    pub poses: Vec<Pose>,
+    /// The vertices at rest: projected (frame pixels) and their normals.
+    rest_xy: Vec<[f64; 2]>,
+    rest_normals: Vec<[f64; 3]>,
+    /// The face's height at rest, pixels (the displacement's fall-off).
+    face_px: f64,
+}
+
+/// The photo box-filtered to `side`² (each output pixel the mean of the photo pixels it
+/// covers, fractional at the edges).
+fn resample(photo: &Photo, side: usize) -> Photo {
+    let k = photo.width as f64 / side as f64;
+    let mut rgb = vec![0.0; side * side * 3];
+    for oy in 0..side {
+        let (y0, y1) = (oy as f64 * k, (oy + 1) as f64 * k);
+        for ox in 0..side {
+            let (x0, x1) = (ox as f64 * k, (ox + 1) as f64 * k);
+            let (mut acc, mut w) = ([0.0; 3], 0.0);
+            for py in y0.floor() as usize..(y1.ceil() as usize).min(photo.height) {
+                let wy = (y1.min(py as f64 + 1.0) - y0.max(py as f64)).max(0.0);
+                for px in x0.floor() as usize..(x1.ceil() as usize).min(photo.width) {
+                    let wx = (x1.min(px as f64 + 1.0) - x0.max(px as f64)).max(0.0);
+                    let q = (py * photo.width + px) * 3;
+                    for c in 0..3 {
+                        acc[c] += wx * wy * photo.rgb[q + c];
+                    }
+                    w += wx * wy;
+                }
+            }
+            let o = (oy * side + ox) * 3;
+            for c in 0..3 {
+                rgb[o + c] = acc[c] / w.max(1e-12);
+            }
+        }
+    }
+    Photo {
+        width: side,
+        height: side,
+        rgb,
+    }
+}
+
+impl Anchor {
+    /// `photo` (its fitted `pose` with the translation, `px_per_cm` in photo pixels), the
+    /// photo's light `sh`, `spec`'s size and motion, `frames` frames seeded by `seed`.
+    pub fn new(
+        photo: &Photo,
+        (pose, px_per_cm): (Pose, f64),
+        sh: Coefficients,
+        spec: &RenderSpec,
+        frames: usize,
+        seed: u64,
+    ) -> Result<Self> {
+        if photo.width != photo.height {
+            return Err(Error::invalid(
+                "--photo",
+                format!(
+                    "a square photo for an anchored video (the frames are square), got {}×{}; crop it, or use --photo-video render",
+                    photo.width, photo.height
+                ),
+            ));
+        }
+        let side = spec.size;
+        let mesh = Mesh::canonical()?;
+        let camera = Camera::Orthographic {
+            px_per_cm: px_per_cm * side as f64 / photo.width as f64,
+        };
+        let poses = walk(spec.motion.as_ref(), frames, seed)
+            .into_iter()
+            .map(|d| Pose {
+                yaw_deg: pose.yaw_deg + d.yaw_deg,
+                pitch_deg: pose.pitch_deg + d.pitch_deg,
+                roll_deg: pose.roll_deg + d.roll_deg,
+                t_cm: std::array::from_fn(|i| pose.t_cm[i] + d.t_cm[i]),
+            })
+            .collect();
+        let r = pose.rotation();
+        let rest_xy: Vec<[f64; 2]> = mesh
+            .positions
+            .iter()
+            .map(|&p| {
+                let q = camera.project(pose.apply(&r, p), side);
+                [q.x, q.y]
+            })
+            .collect();
+        let rest_normals = mesh
+            .normals
+            .iter()
+            .map(|&n| normalize(rotate(&r, n)))
+            .collect();
+        let (lo, hi) = rest_xy.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+            (lo.min(p[1]), hi.max(p[1]))
+        });
+        Ok(Self {
+            side,
+            photo: resample(photo, side),
+            mesh,
+            camera,
+            sh,
+            poses,
+            rest_xy,
+            rest_normals,
+            face_px: (hi - lo).max(1.0),
+        })
+    }
+
+    fn renderer(&self) -> Renderer<'_> {
+        Renderer {
+            mesh: &self.mesh,
+            camera: self.camera,
+            side: self.side,
+            supersample: 1,
+            background: [0.0; 3],
+            background_image: None,
+            non_skin: [0.0; 3],
+            features: false,
+        }
+    }
+
+    /// The displacement (frame pixels) of the picture off the mesh at frame `k`, on the grid.
+    fn displacement(&self, pose: &Pose) -> Vec<[f64; 2]> {
+        let r = pose.rotation();
+        let now: Vec<[f64; 2]> = self
+            .mesh
+            .positions
+            .iter()
+            .map(|&p| {
+                let q = self.camera.project(pose.apply(&r, p), self.side);
+                [q.x, q.y]
+            })
+            .collect();
+        let step = self.side as f64 / (GRID - 1) as f64;
+        let soft = (0.02 * self.side as f64).powi(2);
+        let fall = 2.0 * (0.5 * self.face_px).powi(2);
+        let mut grid = Vec::with_capacity(GRID * GRID);
+        for gy in 0..GRID {
+            for gx in 0..GRID {
+                let g = [gx as f64 * step, gy as f64 * step];
+                let (mut acc, mut wsum, mut dmin) = ([0.0; 2], 0.0, f64::MAX);
+                for (a, b) in now.iter().zip(&self.rest_xy) {
+                    let d2 = (g[0] - a[0]).powi(2) + (g[1] - a[1]).powi(2);
+                    dmin = dmin.min(d2);
+                    let w = 1.0 / (d2 + soft);
+                    acc[0] += w * (a[0] - b[0]);
+                    acc[1] += w * (a[1] - b[1]);
+                    wsum += w;
+                }
+                let f = (-dmin / fall).exp() / wsum.max(1e-300);
+                grid.push([acc[0] * f, acc[1] * f]);
+            }
+        }
+        grid
+    }
+
+    /// Frame `k` in linear RGB and its skin mask: the photo warped to the frame's pose, the
+    /// skin's colour moved by the blood `scale`.
+    pub fn frame<L: Colour + ?Sized>(
+        &self,
+        k: usize,
+        source: &Source,
+        scale: f64,
+        lookup: &L,
+    ) -> Frame {
+        let n = self.side;
+        let pose = self.poses[k.min(self.poses.len() - 1)];
+        let r = self.renderer();
+        let frags = r.fragments(&pose);
+        let samples = r.samples(&frags, &self.sh);
+        let (mut fmel, mut fblood, mut on_skin) = (Vec::new(), Vec::new(), Vec::new());
+        sample_maps(source, &samples.uv, &mut fmel, &mut fblood, &mut on_skin);
+        let (mut now, mut rest) = (Vec::new(), Vec::new());
+        lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
+        lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
+        let grid = self.displacement(&pose);
+        let step = n as f64 / (GRID - 1) as f64;
+        let k9 = deca_constants();
+        let mut rgb = Vec::with_capacity(n * n * 3);
+        let mut skin = vec![false; n * n];
+        for p in 0..n * n {
+            let (px, py) = ((p % n) as f64 + 0.5, (p / n) as f64 + 0.5);
+            let slot = samples.slot[p];
+            if slot == NONE {
+                // Off the mesh: the picture moved with the face, less so far from it.
+                let (gx, gy) = (
+                    (px / step).min((GRID - 1) as f64 - 1e-9),
+                    (py / step).min((GRID - 1) as f64 - 1e-9),
+                );
+                let (ix, iy) = (gx as usize, gy as usize);
+                let (tx, ty) = (gx - ix as f64, gy - iy as f64);
+                let at = |x: usize, y: usize| grid[y * GRID + x];
+                let d: [f64; 2] = std::array::from_fn(|c| {
+                    (1.0 - ty) * ((1.0 - tx) * at(ix, iy)[c] + tx * at(ix + 1, iy)[c])
+                        + ty * ((1.0 - tx) * at(ix, iy + 1)[c] + tx * at(ix + 1, iy + 1)[c])
+                });
+                rgb.extend(self.photo.bilinear(px - d[0], py - d[1]));
+                continue;
+            }
+            let j = slot as usize;
+            let tri = self.mesh.tris[frags.0.tri[p] as usize];
+            let b = frags.0.bary[p];
+            let x0: [f64; 2] =
+                std::array::from_fn(|c| (0..3).map(|i| b[i] * self.rest_xy[tri[i]][c]).sum());
+            let mut c = self.photo.bilinear(x0[0], x0[1]);
+            let [u, v] = samples.uv[j];
+            let is_skin = on_skin[j]
+                && samples.facing[j]
+                && !in_canonical_opening(u, v)
+                && !crate::render::features::in_brow(u, v);
+            if is_skin {
+                let n0 = normalize(std::array::from_fn(|c| {
+                    (0..3).map(|i| b[i] * self.rest_normals[tri[i]][c]).sum()
+                }));
+                let basis0 = basis(n0, &k9);
+                for ch in 0..3 {
+                    let s0: f64 = (0..9).map(|q| basis0[q] * self.sh[q][ch]).sum();
+                    let num = now[j][ch] * samples.shading[j][ch];
+                    let den = rest[j][ch] * s0;
+                    let ratio = if den > 1e-12 && num.is_finite() {
+                        (num / den).clamp(0.2, 5.0)
+                    } else {
+                        1.0
+                    };
+                    c[ch] *= ratio;
+                }
+                skin[p] = true;
+            }
+            rgb.extend(c);
+        }
+        Frame { rgb, skin }
+    }
+}
