@@ -384,6 +384,7 @@ fn video(
     let prep = crate::video::synthesize::Prepared {
         scene,
         source,
+        photo_maps: None,
         start: None,
         start_pose: f.photo.as_ref().map(|p| p.0),
         ppg_describe: serde_json::to_value(&v.ppg).map_err(|e| Error::Internal(e.to_string()))?,

@@ -13,7 +13,8 @@
 //! distance, on a 17 × 17 grid) that falls off with the distance from the face (a Gaussian of
 //! half the face's height): hair and collar move with the head, the far room stays still.
 //! Skin is where the decomposition's mask is skin, off the eye and mouth openings and the brows
-//! (`render::features`: the mesh's landmarks place them), facing the camera. At rest and at
+//! (`render::features`: the mesh's landmarks place them), facing the camera; its edge is
+//! feathered over one texel of the maps. At rest and at
 //! s = 1 every ratio is 1 and a frame is the photo itself. The photo must be square (the frames
 //! are); it is box-filtered to the frame's side.
 
@@ -47,6 +48,9 @@ pub struct Anchor {
     rest_normals: Vec<[f64; 3]>,
     /// The face's height at rest, pixels (the displacement's fall-off).
     face_px: f64,
+    /// The maps the photo shows, where the video's are re-toned (`--skin-type`): the rest
+    /// colour is theirs, so the skin moves from the photo's tone to the type's.
+    photo_maps: Option<Source>,
 }
 
 /// The photo box-filtered to `side`² (each output pixel the mean of the photo pixels it
@@ -81,6 +85,26 @@ fn resample(photo: &Photo, side: usize) -> Photo {
         height: side,
         rgb,
     }
+}
+
+/// The share of skin around (u, v): the maps' mask sampled bilinearly (texel centres at
+/// (i + 0.5) / n), smoothed to 0 at half coverage and 1 at full.
+fn coverage(source: &Source, u: f64, v: f64) -> f64 {
+    let n = source.size;
+    let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (tx, ty) = (x - x0, y - y0);
+    let at = |xi: f64, yi: f64| {
+        let (xi, yi) = (
+            xi.clamp(0.0, (n - 1) as f64) as usize,
+            yi.clamp(0.0, (n - 1) as f64) as usize,
+        );
+        if source.mask[yi * n + xi] { 1.0 } else { 0.0 }
+    };
+    let c = (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1.0, y0))
+        + ty * ((1.0 - tx) * at(x0, y0 + 1.0) + tx * at(x0 + 1.0, y0 + 1.0));
+    let t = ((c - 0.5) * 2.0).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
 }
 
 impl Anchor {
@@ -144,7 +168,14 @@ impl Anchor {
             rest_xy,
             rest_normals,
             face_px: (hi - lo).max(1.0),
+            photo_maps: None,
         })
+    }
+
+    /// The photo's own maps where the video's differ (a re-toned face).
+    pub fn with_photo_maps(mut self, maps: Option<Source>) -> Self {
+        self.photo_maps = maps;
+        self
     }
 
     fn renderer(&self) -> Renderer<'_> {
@@ -213,7 +244,16 @@ impl Anchor {
         sample_maps(source, &samples.uv, &mut fmel, &mut fblood, &mut on_skin);
         let (mut now, mut rest) = (Vec::new(), Vec::new());
         lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
-        lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
+        if let Some(maps) = &self.photo_maps {
+            let (mut m0, mut b0, mut on0) = (Vec::new(), Vec::new(), Vec::new());
+            sample_maps(maps, &samples.uv, &mut m0, &mut b0, &mut on0);
+            lookup.rgb_scaled(&m0, &b0, 1.0, &mut rest);
+            for (on, o0) in on_skin.iter_mut().zip(&on0) {
+                *on &= *o0;
+            }
+        } else {
+            lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
+        }
         let grid = self.displacement(&pose);
         let step = n as f64 / (GRID - 1) as f64;
         let k9 = deca_constants();
@@ -249,7 +289,10 @@ impl Anchor {
                 && samples.facing[j]
                 && !in_canonical_opening(u, v)
                 && !crate::render::features::in_brow(u, v);
-            if is_skin {
+            // The skin's edge is feathered over one texel of the maps: the mask's bilinear
+            // coverage there scales the change, so a re-toned face has no hard outline.
+            let w = if is_skin { coverage(source, u, v) } else { 0.0 };
+            if is_skin && w > 0.0 {
                 let n0 = normalize(std::array::from_fn(|c| {
                     (0..3).map(|i| b[i] * self.rest_normals[tri[i]][c]).sum()
                 }));
@@ -259,11 +302,11 @@ impl Anchor {
                     let num = now[j][ch] * samples.shading[j][ch];
                     let den = rest[j][ch] * s0;
                     let ratio = if den > 1e-12 && num.is_finite() {
-                        (num / den).clamp(0.2, 5.0)
+                        (num / den).clamp(0.01, 10.0)
                     } else {
                         1.0
                     };
-                    c[ch] *= ratio;
+                    c[ch] *= 1.0 + w * (ratio - 1.0);
                 }
                 skin[p] = true;
             }

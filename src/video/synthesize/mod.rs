@@ -148,6 +148,8 @@ fn checkpoint_preset(run: &std::path::Path) -> Result<crate::physics::skin::Pres
 pub struct Prepared {
     pub scene: Scene,
     pub source: Source,
+    /// A re-toned photo's maps before the re-toning (what its pixels show).
+    pub photo_maps: Option<Source>,
     pub start: Option<photo::PhotoStart>,
     /// The head pose the render starts at (a photo's own).
     pub start_pose: Option<crate::render::pose::Pose>,
@@ -187,6 +189,8 @@ pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> 
         spec.sh = crate::render::sh::ShSpec::Coefficients(s.sh.to_vec());
         scene.render = Some(spec);
     }
+    // An anchored video's skin changes by the ratio to the photo's own maps.
+    let photo_maps = (start.is_some() && job.skin_type.is_some()).then(|| source.clone());
     let retoned = match job.skin_type {
         Some(t) => Some(retone::retone(
             &mut source.fmel,
@@ -207,6 +211,7 @@ pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> 
         ppg_describe: ppg.describe(),
         scene,
         source,
+        photo_maps,
         start_pose: start.as_ref().map(|s| s.pose),
         start,
         frames,
@@ -268,14 +273,17 @@ pub fn render(
         plan.face = Some(face);
         if let (Some(s), Some(photo), PhotoVideo::Anchored) = (start, &job.photo, job.photo_video) {
             let fit = &s.unwrapped.fit;
-            plan.anchor = Some(anchor::Anchor::new(
-                &crate::photo::unwrap::Photo::load(photo)?,
-                (fit.pose, fit.px_per_cm),
-                s.sh,
-                spec,
-                frames,
-                seed,
-            )?);
+            plan.anchor = Some(
+                anchor::Anchor::new(
+                    &crate::photo::unwrap::Photo::load(photo)?,
+                    (fit.pose, fit.px_per_cm),
+                    s.sh,
+                    spec,
+                    frames,
+                    seed,
+                )?
+                .with_photo_maps(prep.photo_maps.clone()),
+            );
         }
     }
     // The pixel colour of (fmel, fblood), linear sRGB: the table or the spectral decode,

@@ -38,6 +38,7 @@ impl serde::Serialize for CameraFrom {
 }
 
 /// Skin maps with the light and camera they are seen under.
+#[derive(Clone)]
 pub struct Source {
     pub id: String,
     pub size: usize,
