@@ -74,6 +74,10 @@ fn fidelity_bench_writes_its_plot_and_json_and_keeps_them_without_force() {
         "6 types × 3 presets"
     );
     assert!(json["versions"]["biofacenet"].is_string());
+    // The frames' tone (issue 33): every type and preset, against the grey card.
+    assert_eq!(json["frames"].as_array().unwrap().len(), 18);
+    assert_eq!(json["frame_groups"].as_array().unwrap().len(), 12);
+    assert!(stdout.contains("against the grey card"));
     assert!(image::open(out.join("fidelity.png")).unwrap().width() >= 800);
     let before = std::fs::read(out.join("fidelity.json")).unwrap();
     let o = run(false);

@@ -352,3 +352,69 @@ pub fn contact_sheet(out: &Path) -> Result<PathBuf> {
     crate::io::write_atomic(&path, &crate::io::png_bytes(sheet.into())?)?;
     Ok(path)
 }
+
+/// The photo-anchored path (`synthesize --photo`'s default video) at 128 px, `frames` frames
+/// written as PNG on both cores: the sample photo's fit and light (`unwrap`), a simulated
+/// face's maps in the mesh layout (where the maps come from costs nothing per frame),
+/// `configs/video_face.toml`'s motion, noise and 8 bits, frames and masks written.
+pub fn anchored_speed(frames: usize) -> Result<String> {
+    let root = std::env::temp_dir().join(format!("biofacenet-anchored-{}", std::process::id()));
+    let sim_dir = root.join("sim");
+    mesh_samples(&sim_dir, 3)?;
+    let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    let spec = scene
+        .render
+        .clone()
+        .ok_or_else(|| Error::Internal("[render]".into()))?;
+    let samples = manifest_dir().join("data/samples");
+    let photo_path = samples.join("astronaut.png");
+    let u = crate::photo::unwrap_files(
+        &photo_path,
+        &samples.join("astronaut_landmarks.csv"),
+        &crate::photo::unwrap::UnwrapOptions::default(),
+    )?;
+    let source = Source::from_truth(&sim_dir.join("sim_00002"), &scene)?;
+    let spectral = Spectral::new(&source, scene.spectral.preset)?;
+    let scale: Vec<f64> = (0..frames)
+        .map(|k| 1.0 + 0.05 * (k as f64 * 0.2).sin())
+        .collect();
+    let (m, b) = map_ranges(&source, &scale);
+    let table = RgbTable::build(&spectral, 128, m, b)?;
+    let t0 = Instant::now();
+    let mut plan = Plan::new(&source, &scale, 30.0, &scene.video, 1);
+    plan.face = Some(FacePlan::new(&spec, frames, 1)?);
+    plan.anchor = Some(crate::video::synthesize::anchor::Anchor::new(
+        &crate::photo::unwrap::Photo::load(&photo_path)?,
+        (u.fit.pose, u.fit.px_per_cm),
+        u.sh,
+        &spec,
+        frames,
+        1,
+    )?);
+    plan.expose(&table);
+    let setup = t0.elapsed().as_secs_f64();
+    let dir = root.join("frames");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let outputs = crate::video::synthesize::output::FrameOutputs {
+        bits: 8,
+        png: true,
+        npy: false,
+        rgb8: false,
+    };
+    let t0 = Instant::now();
+    crate::video::synthesize::output::write_frames(
+        &plan,
+        &table,
+        frames,
+        outputs,
+        &dir,
+        &indicatif::ProgressBar::hidden(),
+    )?;
+    let took = t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&root);
+    Ok(format!(
+        "| anchored photo video | size | frames | set-up (s) | frames + masks as PNG (s, both cores) | frames/s |\n|---|---|---|---|---|---|\n| astronaut.png, video_face.toml | {} | {frames} | {setup:.2} | {took:.2} | {:.0} |\n",
+        spec.size,
+        frames as f64 / took
+    ))
+}

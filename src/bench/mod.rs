@@ -74,7 +74,9 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             eprintln!("12 videos synthesized and read back in {took:.1} s");
         }
         "face-speed" => {
-            print!("{}", face::face_speed(if quick { 300 } else { 2100 })?);
+            let frames = if quick { 300 } else { 2100 };
+            print!("{}", face::face_speed(frames)?);
+            print!("\n{}", face::anchored_speed(frames)?);
         }
         "contact-sheet" => {
             let path = face::contact_sheet(a.out)?;
