@@ -68,8 +68,8 @@ fn resample(photo: &Photo, side: usize) -> Photo {
                 for px in x0.floor() as usize..(x1.ceil() as usize).min(photo.width) {
                     let wx = (x1.min(px as f64 + 1.0) - x0.max(px as f64)).max(0.0);
                     let q = (py * photo.width + px) * 3;
-                    for c in 0..3 {
-                        acc[c] += wx * wy * photo.rgb[q + c];
+                    for (a, v) in acc.iter_mut().zip(&photo.rgb[q..q + 3]) {
+                        *a += wx * wy * v;
                     }
                     w += wx * wy;
                 }
@@ -259,7 +259,7 @@ impl Anchor {
         let k9 = deca_constants();
         let mut rgb = Vec::with_capacity(n * n * 3);
         let mut skin = vec![false; n * n];
-        for p in 0..n * n {
+        for (p, skin_p) in skin.iter_mut().enumerate() {
             let (px, py) = ((p % n) as f64 + 0.5, (p / n) as f64 + 0.5);
             let slot = samples.slot[p];
             if slot == NONE {
@@ -308,7 +308,7 @@ impl Anchor {
                     };
                     c[ch] *= 1.0 + w * (ratio - 1.0);
                 }
-                skin[p] = true;
+                *skin_p = true;
             }
             rgb.extend(c);
         }
