@@ -59,7 +59,7 @@ pub struct GroupRow {
     pub within: [bool; 3],
 }
 
-fn lab_of(c: [f64; 3]) -> [f64; 3] {
+pub fn lab_of(c: [f64; 3]) -> [f64; 3] {
     let l = crate::bench::all::lab(c);
     [l.l, l.a, l.b]
 }
@@ -177,23 +177,26 @@ pub fn preset_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<T
     Ok(rows)
 }
 
-/// Group means of the rendered CIELAB and whether each lies in the measured range.
-pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
+/// Per preset and measured group, the mean of `rows`' CIELAB (each row: its preset, type name
+/// and L* a* b*) over the group's types, and whether each of L*, a*, b* lies in its range.
+pub fn group_means(rows: &[(Preset, &str, [f64; 3])]) -> Vec<GroupRow> {
+    let mut presets: Vec<Preset> = rows.iter().map(|r| r.0).collect();
+    presets.dedup();
     let mut out = Vec::new();
-    for p in presets(rows) {
+    for p in presets {
         for g in &MEASURED {
-            let sel: Vec<&TypeRow> = rows
+            let sel: Vec<[f64; 3]> = rows
                 .iter()
-                .filter(|r| {
-                    r.preset == p
+                .filter(|(rp, ty, _)| {
+                    *rp == p
                         && g.types
                             .iter()
-                            .any(|&t| FITZPATRICK_NAMES[t as usize - 1] == r.skin_type)
+                            .any(|&t| FITZPATRICK_NAMES[t as usize - 1] == *ty)
                 })
+                .map(|r| r.2)
                 .collect();
             let n = sel.len().max(1) as f64;
-            let lab: [f64; 3] =
-                std::array::from_fn(|c| sel.iter().map(|r| r.lab[c]).sum::<f64>() / n);
+            let lab: [f64; 3] = std::array::from_fn(|c| sel.iter().map(|l| l[c]).sum::<f64>() / n);
             let inside = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
             out.push(GroupRow {
                 preset: p,
@@ -208,6 +211,43 @@ pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
         }
     }
     out
+}
+
+/// Group means of the rendered CIELAB and whether each lies in the measured range.
+pub fn groups(rows: &[TypeRow]) -> Vec<GroupRow> {
+    let labs: Vec<(Preset, &str, [f64; 3])> = rows
+        .iter()
+        .map(|r| (r.preset, r.skin_type.as_str(), r.lab))
+        .collect();
+    group_means(&labs)
+}
+
+/// The groups as a markdown table, `what` naming its group column.
+pub fn groups_markdown(what: &str, groups: &[GroupRow]) -> String {
+    let mut s = format!(
+        "| preset | {what} | L* | a* | b* | L* in range | a* in range | b* in range |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for g in groups {
+        let m = MEASURED
+            .iter()
+            .find(|m| m.name == g.group)
+            .expect("a measured group");
+        let yes = |ok: bool, (lo, hi): (f64, f64)| {
+            format!("{} ({lo}–{hi})", if ok { "yes" } else { "no" })
+        };
+        s += &format!(
+            "| {:?} | {} | {:.1} | {:.1} | {:.1} | {} | {} | {} |\n",
+            g.preset,
+            g.group,
+            g.lab[0],
+            g.lab[1],
+            g.lab[2],
+            yes(g.within[0], m.l),
+            yes(g.within[1], m.a),
+            yes(g.within[2], m.b)
+        );
+    }
+    s
 }
 
 /// Whether a preset's L*–b* locus bends back as measured skin's does: b* peaks (≤ 22) at a
@@ -259,27 +299,8 @@ pub fn markdown(rows: &[TypeRow]) -> String {
             r.depth
         );
     }
-    s += "\n| preset | measured group | L* | a* | b* | L* in range | a* in range | b* in range |\n|---|---|---|---|---|---|---|---|\n";
-    for g in groups(rows) {
-        let m = MEASURED
-            .iter()
-            .find(|m| m.name == g.group)
-            .expect("a measured group");
-        let yes = |ok: bool, (lo, hi): (f64, f64)| {
-            format!("{} ({lo}–{hi})", if ok { "yes" } else { "no" })
-        };
-        s += &format!(
-            "| {:?} | {} | {:.1} | {:.1} | {:.1} | {} | {} | {} |\n",
-            g.preset,
-            g.group,
-            g.lab[0],
-            g.lab[1],
-            g.lab[2],
-            yes(g.within[0], m.l),
-            yes(g.within[1], m.a),
-            yes(g.within[2], m.b)
-        );
-    }
+    s += "\n";
+    s += &groups_markdown("measured group", &groups(rows));
     s += "\n| preset | L*–b* locus bends back |\n|---|---|\n";
     for p in presets(rows) {
         s += &format!(

@@ -11,6 +11,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::bench::fidelity::{GroupRow, group_means, groups_markdown, lab_of};
 use crate::error::{Error, Result};
 use crate::physics::camera::{self, CameraPca, PcaVariant};
 use crate::physics::image::{render_pixel, srgb_to_linear};
@@ -19,7 +20,7 @@ use crate::physics::skin::Preset;
 use crate::render::sh::ShSpec;
 use crate::render::spec::RenderSpec;
 use crate::scene::{Exposure, Meter, Scene, VideoEffects};
-use crate::simulate::{FITZPATRICK_NAMES, Layout, MEASURED, Simulator, render_step};
+use crate::simulate::{FITZPATRICK_NAMES, Layout, Simulator, render_step};
 use crate::spectra::{CameraDatabase, Grid};
 use crate::video::synthesize::colour::Spectral;
 use crate::video::synthesize::effects::Plan;
@@ -157,11 +158,6 @@ pub fn frame_rows(preset: Preset, per_type: usize, size: usize) -> Result<Vec<Fr
     Ok(rows)
 }
 
-fn lab_of(c: [f64; 3]) -> [f64; 3] {
-    let l = crate::bench::all::lab(c);
-    [l.l, l.a, l.b]
-}
-
 /// Per preset and measured group: the mean CIELAB against the grey card and whether each of
 /// L*, a*, b* lies in the group's measured range.
 #[derive(Debug, Clone, Serialize)]
@@ -172,38 +168,24 @@ pub struct FrameGroup {
     pub within: [bool; 3],
 }
 
+fn grey_card_groups(rows: &[FrameTone]) -> Vec<GroupRow> {
+    let labs: Vec<(Preset, &str, [f64; 3])> = rows
+        .iter()
+        .map(|r| (r.preset, r.skin_type.as_str(), r.lab_vs_grey))
+        .collect();
+    group_means(&labs)
+}
+
 pub fn frame_groups(rows: &[FrameTone]) -> Vec<FrameGroup> {
-    let mut presets: Vec<Preset> = rows.iter().map(|r| r.preset).collect();
-    presets.dedup();
-    let mut out = Vec::new();
-    for p in presets {
-        for g in &MEASURED {
-            let sel: Vec<&FrameTone> = rows
-                .iter()
-                .filter(|r| {
-                    r.preset == p
-                        && g.types
-                            .iter()
-                            .any(|&t| FITZPATRICK_NAMES[t as usize - 1] == r.skin_type)
-                })
-                .collect();
-            let n = sel.len().max(1) as f64;
-            let lab: [f64; 3] =
-                std::array::from_fn(|c| sel.iter().map(|r| r.lab_vs_grey[c]).sum::<f64>() / n);
-            let inside = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
-            out.push(FrameGroup {
-                preset: p,
-                group: g.name.to_string(),
-                lab_vs_grey: lab,
-                within: [
-                    inside(lab[0], g.l),
-                    inside(lab[1], g.a),
-                    inside(lab[2], g.b),
-                ],
-            });
-        }
-    }
-    out
+    grey_card_groups(rows)
+        .into_iter()
+        .map(|g| FrameGroup {
+            preset: g.preset,
+            group: g.group,
+            lab_vs_grey: g.lab,
+            within: g.within,
+        })
+        .collect()
 }
 
 /// The markdown tables.
@@ -226,27 +208,10 @@ pub fn markdown(rows: &[FrameTone]) -> String {
             r.gain_skin_meter
         );
     }
-    s += "\n| preset | frames: measured group | L* a* b* against the grey card | L* in range | a* in range | b* in range |\n|---|---|---|---|---|---|\n";
-    for g in frame_groups(rows) {
-        let m = MEASURED
-            .iter()
-            .find(|m| m.name == g.group)
-            .expect("a measured group");
-        let yes = |ok: bool, (lo, hi): (f64, f64)| {
-            format!("{} ({lo}–{hi})", if ok { "yes" } else { "no" })
-        };
-        let lab = g.lab_vs_grey;
-        s += &format!(
-            "| {:?} | {} | {:.1} {:.1} {:.1} | {} | {} | {} |\n",
-            g.preset,
-            g.group,
-            lab[0],
-            lab[1],
-            lab[2],
-            yes(g.within[0], m.l),
-            yes(g.within[1], m.a),
-            yes(g.within[2], m.b)
-        );
-    }
+    s += "\n";
+    s += &groups_markdown(
+        "frames: measured group, against the grey card",
+        &grey_card_groups(rows),
+    );
     s
 }

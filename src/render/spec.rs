@@ -76,6 +76,12 @@ impl Default for RenderSpec {
 }
 
 impl RenderSpec {
+    /// Whether the face's eyes, brows and mouth are drawn: `features`, on the embedded mesh
+    /// (whose UV layout `render::features` places them in).
+    pub fn draws_features(&self) -> bool {
+        self.features && self.mesh.is_none()
+    }
+
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, expected: String| Err(Error::invalid(field, expected));
         if !(16..=1024).contains(&self.size) {

@@ -107,6 +107,21 @@ fn coverage(source: &Source, u: f64, v: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// An anchored video's frames are the photo's, and square: a photo that is not is an error
+/// naming it (`path`, where known) and the way out.
+pub fn require_square(width: usize, height: usize, path: Option<&std::path::Path>) -> Result<()> {
+    if width == height {
+        return Ok(());
+    }
+    let file = path.map_or(String::new(), |p| format!(" in {}", p.display()));
+    Err(Error::invalid(
+        "--photo",
+        format!(
+            "a square photo for an anchored video (the frames are square), got {width}×{height}{file}; crop it, or use --photo-video render"
+        ),
+    ))
+}
+
 impl Anchor {
     /// `photo` (its fitted `pose` with the translation, `px_per_cm` in photo pixels), the
     /// photo's light `sh`, `spec`'s size and motion, `frames` frames seeded by `seed`.
@@ -118,15 +133,7 @@ impl Anchor {
         frames: usize,
         seed: u64,
     ) -> Result<Self> {
-        if photo.width != photo.height {
-            return Err(Error::invalid(
-                "--photo",
-                format!(
-                    "a square photo for an anchored video (the frames are square), got {}×{}; crop it, or use --photo-video render",
-                    photo.width, photo.height
-                ),
-            ));
-        }
+        require_square(photo.width, photo.height, None)?;
         let side = spec.size;
         let mesh = Mesh::canonical()?;
         let camera = Camera::Orthographic {

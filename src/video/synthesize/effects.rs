@@ -114,36 +114,35 @@ impl<'a> Plan<'a> {
         }
         if let Some(e) = &self.effects.exposure {
             let src = self.source;
-            let (mut y, mut n) = (0.0, 0usize);
             let luminance = |c: &[f64]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
-            match &self.face {
+            // The metered luminance's weighted sum and its weight.
+            let (y, w) = match &self.face {
                 Some(face) if e.meter == Meter::Frame => {
                     // The whole of frame 0 at the unmodulated blood, centre-weighted.
                     let f = face.frame(0, src, 1.0, lookup);
-                    let (yw, w) = centre_weighted(&f.rgb, face.spec.size);
-                    self.exposure_gain = if yw > 0.0 {
-                        (e.target * w / yw).min(e.max_gain)
-                    } else {
-                        e.max_gain
-                    };
-                    return;
+                    centre_weighted(&f.rgb, face.spec.size)
                 }
                 Some(face) => {
                     // The rendered, shaded face of frame 0 at the unmodulated blood.
                     let f = face.frame(0, src, 1.0, lookup);
-                    for k in (0..f.skin.len()).filter(|&k| f.skin[k]) {
-                        y += luminance(&f.rgb[k * 3..k * 3 + 3]);
-                        n += 1;
-                    }
+                    (0..f.skin.len())
+                        .filter(|&k| f.skin[k])
+                        .fold((0.0, 0.0), |(y, n), k| {
+                            (y + luminance(&f.rgb[k * 3..k * 3 + 3]), n + 1.0)
+                        })
                 }
                 None => {
-                    for k in (0..src.fmel.len()).filter(|&k| src.mask[k]) {
-                        y += luminance(&lookup.rgb(src.fmel[k], src.fblood[k]));
-                        n += 1;
-                    }
+                    (0..src.fmel.len())
+                        .filter(|&k| src.mask[k])
+                        .fold((0.0, 0.0), |(y, n), k| {
+                            (
+                                y + luminance(&lookup.rgb(src.fmel[k], src.fblood[k])),
+                                n + 1.0,
+                            )
+                        })
                 }
-            }
-            let mean = y / n.max(1) as f64;
+            };
+            let mean = if w > 0.0 { y / w } else { 0.0 };
             self.exposure_gain = if mean > 0.0 {
                 (e.target / mean).min(e.max_gain)
             } else {

@@ -87,7 +87,7 @@ impl FacePlan {
             background: self.spec.background,
             background_image: self.background.as_deref(),
             non_skin: NON_SKIN,
-            features: self.spec.features && self.spec.mesh.is_none(),
+            features: self.spec.draws_features(),
         }
     }
 
@@ -127,7 +127,7 @@ impl FacePlan {
                 &mut s.fblood,
                 &mut s.on_skin,
             );
-            if self.spec.features && self.spec.mesh.is_none() {
+            if self.spec.draws_features() {
                 // The eyebrows are hair: no skin, no pulse.
                 for (on, uv) in s.on_skin.iter_mut().zip(&s.samples.uv) {
                     *on &= !crate::render::features::in_brow(uv[0], uv[1]);
@@ -135,7 +135,7 @@ impl FacePlan {
             }
             let (fmel, fblood, on_skin) = (&s.fmel, &s.fblood, &s.on_skin);
             lookup.rgb_scaled(fmel, fblood, scale, &mut s.colours);
-            if self.spec.features && self.spec.mesh.is_none() {
+            if self.spec.draws_features() {
                 for (c, uv) in s.colours.iter_mut().zip(&s.samples.uv) {
                     let o = crate::render::features::occlusion(uv[0], uv[1]);
                     if o < 1.0 {

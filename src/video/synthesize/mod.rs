@@ -172,15 +172,7 @@ pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> 
         // Before the decomposition: an anchored video's frames are the (square) photo's.
         let (w, h) = image::image_dimensions(photo)
             .map_err(|e| Error::input(photo, format!("a PNG or JPEG photo ({e})")))?;
-        if w != h {
-            return Err(Error::invalid(
-                "--photo",
-                format!(
-                    "a square photo for an anchored video (the frames are square), got {w}×{h} in {}; crop it, or use --photo-video render",
-                    photo.display()
-                ),
-            ));
-        }
+        anchor::require_square(w as usize, h as usize, Some(photo))?;
     }
     let (mut source, start) = job_source(job, &scene, backend)?;
     if let Some(s) = &start {
