@@ -273,17 +273,28 @@ pub struct SynthesizeArgs {
     /// A face photo, unwrapped with --landmarks, decomposed with --checkpoint, and rendered from its pose and light.
     #[arg(long, requires_all = ["landmarks", "checkpoint"], conflicts_with_all = ["truth", "albedo"])]
     pub photo: Option<PathBuf>,
-    /// The photo's 468 MediaPipe landmarks (`index,x,y,z`, from scripts/landmarks.py).
-    #[arg(long, requires = "photo")]
+    /// The photo's 468 MediaPipe landmarks (`index,x,y,z`, from scripts/landmarks.py); with
+    /// --video, a folder of one such CSV per frame (frame_NNNNN.csv, `scripts/landmarks.py --video`).
+    #[arg(long)]
     pub landmarks: Option<PathBuf>,
+    /// A real face video to drive (a frames folder, an AVI, an encoded file or a .npy), with
+    /// --landmarks DIR and --checkpoint RUN: its frames are kept, its own pulse is taken out of
+    /// the skin and --ppg put in (frame 0 decomposed as --photo is). --fps is the video's rate;
+    /// its length sets the duration.
+    #[arg(long, requires_all = ["landmarks", "checkpoint"], conflicts_with_all = ["truth", "albedo", "photo", "skin_type"])]
+    pub video: Option<PathBuf>,
+    /// Also write each frame's 468 mesh landmarks (landmarks/frame_NNNNN.csv, as
+    /// scripts/landmarks.py writes them) for a face video: what --video reads.
+    #[arg(long)]
+    pub write_landmarks: bool,
     /// Exposure search rounds for the photo's decomposition (see `decompose --exposure`).
-    #[arg(long, requires = "photo", default_value_t = crate::video::synthesize::photo::DEFAULT_EXPOSURE_ROUNDS)]
+    #[arg(long, default_value_t = crate::video::synthesize::photo::DEFAULT_EXPOSURE_ROUNDS)]
     pub exposure: usize,
     /// How the photo's albedo is decomposed: `paper` (default) fits the colour as it is with
     /// the paper's camera prior (`decompose --camera-prior 0.01`); `shading` fits the maps up
     /// to a per-pixel grey shading (`decompose --luminance-weight 0.01`); `colour` fits the
     /// colour as it is (the paper's L2 alone).
-    #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Paper)]
+    #[arg(long, value_enum, default_value_t = crate::video::synthesize::plan::PhotoFit::Paper)]
     pub photo_fit: crate::video::synthesize::plan::PhotoFit,
     /// What the photo's video is made of: `anchored` (default) keeps the photo's own pixels,
     /// moved by the head motion through the fitted mesh, and changes only the skin's colour by
@@ -339,7 +350,7 @@ pub struct SynthesizeArgs {
     #[arg(long, requires = "skin_type")]
     pub skin_level: Option<f64>,
     /// A TOML manifest of `[[job]]` tables (fields as these flags) to run instead.
-    #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo", "photo"])]
+    #[arg(long, conflicts_with_all = ["out", "ppg", "truth", "albedo", "photo", "video"])]
     pub manifest: Option<PathBuf>,
     /// With --manifest: run jobs whose index % N == I.
     #[arg(long, requires = "manifest")]

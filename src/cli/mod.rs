@@ -168,6 +168,12 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
             .map(|(_, j)| j)
             .collect());
     }
+    if a.landmarks.is_some() && a.photo.is_none() && a.video.is_none() {
+        return Err(Error::invalid(
+            "--landmarks",
+            "with --photo (a CSV) or --video (a folder of CSVs)",
+        ));
+    }
     let modulation = match a.modulation {
         ModulationArg::Depth => match a.depth {
             Some(depth) => Modulation::Depth { depth },
@@ -187,7 +193,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         truth: a.truth,
         albedo: a.albedo,
         checkpoint: a.checkpoint,
-        exposure: a.photo.is_some().then_some(a.exposure),
+        exposure: (a.photo.is_some() || a.video.is_some()).then_some(a.exposure),
         photo_fit: a.photo_fit,
         photo_video: a.photo_video,
         photo: a.photo,
@@ -207,6 +213,8 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         preset: a.preset,
         skin_type: a.skin_type.map(SkinType::number),
         skin_level: a.skin_level,
+        video: a.video,
+        write_landmarks: a.write_landmarks,
     }])
 }
 

@@ -79,6 +79,32 @@ impl Camera {
     fn perspective(&self) -> bool {
         matches!(self, Camera::Perspective { .. })
     }
+
+    /// The mesh's vertices at `pose` as `scripts/landmarks.py` writes a face's 468 landmarks: a
+    /// CSV `index,x,y,z`, x and y in the `side`-pixel frame (clamped into it), z the depth in
+    /// pixels at the vertex's own scale (smaller is nearer, the head's centre near 0).
+    pub fn landmarks_csv(&self, mesh: &Mesh, pose: &Pose, side: usize) -> String {
+        let r = pose.rotation();
+        let mut csv = String::with_capacity(mesh.positions.len() * 32 + 16);
+        csv.push_str("index,x,y,z\n");
+        let edge = side as f64;
+        for (i, &p) in mesh.positions.iter().enumerate() {
+            let q = pose.apply(&r, p);
+            let s = self.project(q, side);
+            let px_per_cm = match *self {
+                Camera::Orthographic { px_per_cm } => px_per_cm,
+                Camera::Perspective { focal_px, .. } => focal_px / s.depth.max(1e-9),
+            };
+            let z = -(q[2] - pose.t_cm[2]) * px_per_cm;
+            csv.push_str(&format!(
+                "{i},{:.4},{:.4},{:.4}\n",
+                s.x.clamp(0.0, edge),
+                s.y.clamp(0.0, edge),
+                z
+            ));
+        }
+        csv
+    }
 }
 
 /// One rendered frame, `side`² pixels: linear RGB [side²·3] and the skin mask (pixels whose

@@ -89,7 +89,7 @@ fn resample(photo: &Photo, side: usize) -> Photo {
 
 /// The share of skin around (u, v): the maps' mask sampled bilinearly (texel centres at
 /// (i + 0.5) / n), smoothed to 0 at half coverage and 1 at full.
-fn coverage(source: &Source, u: f64, v: f64) -> f64 {
+pub(crate) fn coverage(source: &Source, u: f64, v: f64) -> f64 {
     let n = source.size;
     let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
     let (x0, y0) = (x.floor(), y.floor());

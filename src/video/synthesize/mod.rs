@@ -16,6 +16,7 @@
 
 pub mod anchor;
 pub mod colour;
+pub mod drive;
 pub mod effects;
 pub mod face;
 pub mod maps;
@@ -181,6 +182,12 @@ pub fn prepare(job: &Job, backend: crate::backend::Backend) -> Result<Prepared> 
         spec.sh = crate::render::sh::ShSpec::Coefficients(s.sh.to_vec());
         scene.render = Some(spec);
     }
+    if job.write_landmarks && scene.render.is_none() {
+        return Err(Error::invalid(
+            "--write-landmarks",
+            "a face video: a scene with [render], or --photo",
+        ));
+    }
     // An anchored video's skin changes by the ratio to the photo's own maps.
     let photo_maps = (start.is_some() && job.skin_type.is_some()).then(|| source.clone());
     let retoned = match job.skin_type {
@@ -309,6 +316,9 @@ pub fn render(
         crate::video::ffmpeg::encode(&frames_dir, job.fps, &root.join("video.mkv"))?;
     }
     write_ppg_csv(root, job.fps, p, &scale)?;
+    if job.write_landmarks {
+        write_landmarks(root, &plan)?;
+    }
     if let (Some(s), Some(photo), Some(landmarks)) = (start, &job.photo, &job.landmarks) {
         photo::write(&root.join("photo"), s, photo, landmarks)?;
     }
@@ -358,6 +368,35 @@ pub fn render(
     })
 }
 
+/// `landmarks/frame_NNNNN.csv`: each frame's mesh vertices where the frame shows them, as
+/// `scripts/landmarks.py` writes a face's landmarks (the canonical mesh only).
+fn write_landmarks(root: &std::path::Path, plan: &Plan) -> Result<()> {
+    let (mesh, camera, poses, side) = match (&plan.anchor, &plan.face) {
+        (Some(a), _) => (&a.mesh, a.camera, &a.poses, a.side),
+        (None, Some(f)) => (&f.mesh, f.camera, &f.poses, f.spec.size),
+        _ => return Err(Error::invalid("--write-landmarks", "a face video")),
+    };
+    if mesh.positions.len() != crate::photo::landmarks::COUNT {
+        return Err(Error::invalid(
+            "--write-landmarks",
+            format!(
+                "the canonical face mesh ({} vertices), got a mesh of {}",
+                crate::photo::landmarks::COUNT,
+                mesh.positions.len()
+            ),
+        ));
+    }
+    let dir = root.join("landmarks");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    for (k, pose) in poses.iter().enumerate() {
+        crate::io::write_atomic(
+            &dir.join(format!("frame_{k:05}.csv")),
+            camera.landmarks_csv(mesh, pose, side).as_bytes(),
+        )?;
+    }
+    Ok(())
+}
+
 /// Make one video.
 pub fn synthesize(
     job: &Job,
@@ -365,6 +404,9 @@ pub fn synthesize(
     backend: crate::backend::Backend,
     progress: bool,
 ) -> Result<Report> {
+    if job.video.is_some() {
+        return drive::synthesize(job, force, backend, progress);
+    }
     let started = std::time::Instant::now();
     let prep = prepare(job, backend)?;
     let staged = StagedDir::new(&job.out, force)?;

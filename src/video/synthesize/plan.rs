@@ -249,6 +249,14 @@ pub struct Job {
     /// Where in the type's melanin range the level lands, 0..=1 (default 0.5, the middle).
     #[serde(default)]
     pub skin_level: Option<f64>,
+    /// A real video to drive (with `landmarks` a folder of per-frame CSVs and `checkpoint`):
+    /// its frames are the base, its own pulse removed from the skin and this job's PPG added.
+    #[serde(default)]
+    pub video: Option<PathBuf>,
+    /// Also write each frame's 468 mesh landmarks (`landmarks/frame_NNNNN.csv`, as
+    /// `scripts/landmarks.py` writes them) for a face video.
+    #[serde(default)]
+    pub write_landmarks: bool,
 }
 
 impl Job {
@@ -283,6 +291,8 @@ impl Job {
             preset: None,
             skin_type: None,
             skin_level: None,
+            video: None,
+            write_landmarks: false,
         }
     }
 }

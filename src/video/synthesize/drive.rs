@@ -1,0 +1,681 @@
+//! A real video driven by our PPG (`synthesize --video FILE --landmarks DIR --checkpoint RUN`):
+//! the video's own frames are the base — its motion, expressions, light and room — its own
+//! pulse is taken out of the skin and ours put in, so any face video becomes rPPG data with a
+//! known PPG.
+//!
+//! Per frame, the canonical mesh is laid on the frame's 468 landmarks (one CSV a frame, as
+//! `scripts/landmarks.py --video` writes them) and rasterised: each pixel it covers has a UV.
+//! Skin is where the decomposition's mask is skin (frame 0, unwrapped and decomposed as
+//! `--photo` is), off the eye and mouth openings and the brows, facing the camera (the mesh's
+//! normals turned by the frame's fitted rotation), its edge feathered over one texel.
+//!
+//! The video's own pulse: the skin's mean linear RGB per frame, m(t); its HR from POS (the
+//! periodogram's peak, 0.7–4 Hz); each channel band-stopped around that HR and its 2nd harmonic
+//! (zero-phase, in the Fourier domain, after removing the linear trend), m̂(t). Ours: the ratio
+//! of the skin's colour at frame t's blood scale to its colour at rest, under frame 0's fitted
+//! light and camera, as the photo-anchored video has it (no shading term: the video's own
+//! shading stays). On skin,
+//!
+//!   out(p, t) = in(p, t) · [m̂(t) / m(t)] · c(fmel, fblood · s_t) / c(fmel, fblood)
+//!
+//! and elsewhere the input's own bytes. The frames are 8-bit sRGB PNGs at the video's size; the
+//! skin's new values are dithered (uniform, one level) before rounding, since the input is
+//! already 8-bit and a change of under half a level would otherwise round back to the same byte.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::json;
+
+use crate::error::{Error, Result};
+use crate::io::{StagedDir, write_atomic, write_json};
+use crate::photo::landmarks::Landmarks;
+use crate::physics::image::{linear_to_srgb, srgb_to_linear};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
+use crate::render::pose::rotate;
+use crate::render::raster::{Fragments, NONE, Projected, rasterize_into};
+use crate::video::ppg::PpgSource;
+use crate::video::synthesize::colour::{Colour, RgbTable, Spectral, map_ranges};
+use crate::video::synthesize::output::{Report, write_ppg_csv};
+use crate::video::synthesize::plan::{Job, blood_scale};
+use crate::video::synthesize::sources::Source;
+use crate::video::trace::Frames;
+
+/// Half the width of each stop band around the video's own HR and its 2nd harmonic, Hz
+/// (± 12 BPM: a real heart's rate wanders by a few BPM over a clip), and the raised-cosine
+/// shoulder beyond it.
+pub const STOP_HALF_WIDTH_HZ: f64 = 0.2;
+const STOP_SHOULDER_HZ: f64 = 0.1;
+
+/// One landmarks CSV per frame of a `frames`-frame video in `dir`, in name order
+/// (`frame_NNNNN.csv` as `scripts/landmarks.py --video` names them); a folder with another
+/// count is an error naming the first missing frame.
+pub fn landmark_files(dir: &Path, frames: usize) -> Result<Vec<PathBuf>> {
+    let listing = std::fs::read_dir(dir).map_err(|e| {
+        Error::input(
+            dir,
+            format!("a folder of per-frame landmark CSVs, frame_NNNNN.csv ({e})"),
+        )
+    })?;
+    let mut files: Vec<PathBuf> = listing
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv")))
+        .collect();
+    files.sort();
+    if files.len() == frames {
+        return Ok(files);
+    }
+    let missing = (0..frames)
+        .map(|k| format!("frame_{k:05}.csv"))
+        .find(|name| !dir.join(name).is_file());
+    let which = match missing {
+        Some(name) => format!("; {name} is missing"),
+        None => String::new(),
+    };
+    Err(Error::input(
+        dir,
+        format!(
+            "one landmarks CSV per frame of the video ({frames} frames), got {}{which}",
+            files.len()
+        ),
+    ))
+}
+
+/// The linear value of an sRGB-encoded sample in [0, 1] (8-bit values through a table).
+struct Linear([f64; 256]);
+
+impl Linear {
+    fn new() -> Self {
+        Self(std::array::from_fn(|k| srgb_to_linear(k as f64 / 255.0)))
+    }
+
+    #[inline]
+    fn at(&self, v: f32) -> f64 {
+        let k = (v * 255.0).round();
+        if (k / 255.0 - v).abs() < 1e-6 {
+            self.0[k as usize]
+        } else {
+            srgb_to_linear(v as f64)
+        }
+    }
+}
+
+/// One frame's skin: pixel index, UV and the feathered weight, where the weight is > 0.
+struct Skin {
+    pixels: Vec<usize>,
+    uv: Vec<[f64; 2]>,
+    weight: Vec<f64>,
+}
+
+/// Frame-wide geometry fixed across the video.
+struct Geometry<'a> {
+    mesh: &'a Mesh,
+    source: &'a Source,
+    width: usize,
+    height: usize,
+}
+
+impl Geometry<'_> {
+    /// The skin of the frame whose landmarks are `lm` (rasterised into `frag`).
+    fn skin(&self, lm: &Landmarks, frag: &mut Fragments) -> Result<Skin> {
+        let (w, h) = (self.width, self.height);
+        let side = w.max(h);
+        let verts: Vec<Projected> = lm
+            .points
+            .iter()
+            .map(|p| Projected {
+                x: p[0],
+                y: p[1],
+                depth: p[2],
+            })
+            .collect();
+        rasterize_into(frag, &verts, &self.mesh.tris, side, false);
+        let fit = crate::photo::fit::fit(&self.mesh.positions, &lm.points, w as f64, h as f64)?;
+        let r = fit.pose.rotation();
+        let normals: Vec<[f64; 3]> = self
+            .mesh
+            .normals
+            .iter()
+            .map(|&n| normalize(rotate(&r, n)))
+            .collect();
+        let mut skin = Skin {
+            pixels: Vec::new(),
+            uv: Vec::new(),
+            weight: Vec::new(),
+        };
+        for y in 0..h {
+            for x in 0..w {
+                let q = y * side + x;
+                let t = frag.tri[q];
+                if t == NONE {
+                    continue;
+                }
+                let (tri, ut, b) = (
+                    self.mesh.tris[t as usize],
+                    self.mesh.uv_tris[t as usize],
+                    frag.bary[q],
+                );
+                let uv: [f64; 2] =
+                    std::array::from_fn(|c| (0..3).map(|i| b[i] * self.mesh.uvs[ut[i]][c]).sum());
+                let nz: f64 = (0..3).map(|i| b[i] * normals[tri[i]][2]).sum();
+                if nz <= 0.0
+                    || in_canonical_opening(uv[0], uv[1])
+                    || crate::render::features::in_brow(uv[0], uv[1])
+                {
+                    continue;
+                }
+                let wgt = crate::video::synthesize::anchor::coverage(self.source, uv[0], uv[1]);
+                if wgt > 0.0 {
+                    skin.pixels.push(y * w + x);
+                    skin.uv.push(uv);
+                    skin.weight.push(wgt);
+                }
+            }
+        }
+        Ok(skin)
+    }
+}
+
+/// `x` with the bands `centres_hz` ± `STOP_HALF_WIDTH_HZ` taken out (raised-cosine shoulders of
+/// `STOP_SHOULDER_HZ`), zero-phase: the linear trend removed, the rest filtered in the Fourier
+/// domain, the trend put back.
+pub fn band_stop(x: &[f64], fps: f64, centres_hz: &[f64]) -> Vec<f64> {
+    use rustfft::{FftPlanner, num_complex::Complex};
+    let n = x.len();
+    if n < 4 {
+        return x.to_vec();
+    }
+    let tm = (n as f64 - 1.0) / 2.0;
+    let xm = x.iter().sum::<f64>() / n as f64;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in x.iter().enumerate() {
+        sxy += (i as f64 - tm) * (v - xm);
+        sxx += (i as f64 - tm).powi(2);
+    }
+    let slope = sxy / sxx;
+    let trend = |i: usize| xm + slope * (i as f64 - tm);
+    let mut buf: Vec<Complex<f64>> = x
+        .iter()
+        .enumerate()
+        .map(|(i, v)| Complex::new(v - trend(i), 0.0))
+        .collect();
+    let mut planner = FftPlanner::new();
+    planner.plan_fft_forward(n).process(&mut buf);
+    for (k, c) in buf.iter_mut().enumerate() {
+        let f = k.min(n - k) as f64 * fps / n as f64;
+        let gain: f64 = centres_hz
+            .iter()
+            .map(|&f0| {
+                let d = (f - f0).abs() - STOP_HALF_WIDTH_HZ;
+                if d <= 0.0 {
+                    0.0
+                } else if d < STOP_SHOULDER_HZ {
+                    0.5 * (1.0 - (std::f64::consts::PI * d / STOP_SHOULDER_HZ).cos())
+                } else {
+                    1.0
+                }
+            })
+            .product();
+        *c *= gain;
+    }
+    planner.plan_fft_inverse(n).process(&mut buf);
+    buf.iter()
+        .enumerate()
+        .map(|(i, c)| c.re / n as f64 + trend(i))
+        .collect()
+}
+
+/// The UV grid over which the video's own pulse is taken out, cells per side: each cell's own
+/// trace is band-stopped, so a pulse whose strength varies over the face (the cheeks more than
+/// the forehead) leaves as a whole, not only its mean.
+pub const CELLS: usize = 16;
+
+/// A cell's trace is its own where the frame shows it in at least this share of the frames;
+/// elsewhere the whole skin's gain stands in.
+const CELL_MIN_SHARE: f64 = 0.5;
+
+/// The skin's colour per frame: the whole skin's weighted mean linear RGB and each UV cell's.
+pub struct SkinMeans {
+    pub whole: Vec<[f64; 3]>,
+    /// [frame][cell]: the cell's mean linear RGB, None where no skin of it is in view.
+    pub cells: Vec<Vec<Option<[f64; 3]>>>,
+}
+
+/// What a driving video's own pulse was, and how it was taken out.
+pub struct Removal {
+    /// Its HR from POS on the skin's mean colour, BPM (None: no peak in the band).
+    pub hr_bpm: Option<f64>,
+    /// Per frame and channel, the factor the whole skin's mean was multiplied by: m̂(t) / m(t).
+    pub gain: Vec<[f64; 3]>,
+    /// [frame][cell]: the factor for the skin in that UV cell.
+    pub cell_gain: Vec<Vec<[f64; 3]>>,
+}
+
+/// m̂ / m per sample of the trace `m` (one channel), band-stopped around `bands`.
+fn gains(m: &[f64], fps: f64, bands: &[f64]) -> Vec<f64> {
+    let kept = band_stop(m, fps, bands);
+    m.iter()
+        .zip(&kept)
+        .map(|(a, b)| {
+            if *a > 1e-9 && b.is_finite() {
+                (b / a).clamp(0.5, 2.0)
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
+/// The video's own pulse out of the skin's colour `means`: its HR from POS on the whole skin,
+/// then each UV cell's trace (gaps filled from the nearest frames that show it) band-stopped
+/// around that HR and its 2nd harmonic.
+pub fn removal(means: &SkinMeans, fps: f64) -> Result<Removal> {
+    let t = means.whole.len();
+    let pos = crate::video::pulse::trace(&means.whole, fps, crate::video::pulse::Method::Pos);
+    let hr_bpm = crate::video::pulse::heart_rate(&crate::video::pulse::bandpass(&pos, fps)?, fps);
+    let cells = means.cells.first().map_or(0, Vec::len);
+    let Some(hr) = hr_bpm else {
+        return Ok(Removal {
+            hr_bpm,
+            gain: vec![[1.0; 3]; t],
+            cell_gain: vec![vec![[1.0; 3]; cells]; t],
+        });
+    };
+    let bands = [hr / 60.0, 2.0 * hr / 60.0];
+    let mut gain = vec![[1.0; 3]; t];
+    for c in 0..3 {
+        let m: Vec<f64> = means.whole.iter().map(|v| v[c]).collect();
+        for (g, v) in gain.iter_mut().zip(gains(&m, fps, &bands)) {
+            g[c] = v;
+        }
+    }
+    let mut cell_gain: Vec<Vec<[f64; 3]>> = gain.iter().map(|g| vec![*g; cells]).collect();
+    for q in 0..cells {
+        let seen: Vec<usize> = (0..t).filter(|&k| means.cells[k][q].is_some()).collect();
+        if (seen.len() as f64) < CELL_MIN_SHARE * t as f64 {
+            continue;
+        }
+        // The gaps take the nearest shown frame's colour (a hold: no pulse is invented there).
+        let mut filled = vec![[0.0; 3]; t];
+        let mut next = 0;
+        for (k, f) in filled.iter_mut().enumerate() {
+            while next + 1 < seen.len() && seen[next + 1] <= k {
+                next += 1;
+            }
+            let near = if next + 1 < seen.len() && seen[next] < k && seen[next + 1] - k < k - seen[next] {
+                seen[next + 1]
+            } else {
+                seen[next]
+            };
+            *f = means.cells[near][q].unwrap_or([0.0; 3]);
+        }
+        for c in 0..3 {
+            let m: Vec<f64> = filled.iter().map(|v| v[c]).collect();
+            for (k, v) in gains(&m, fps, &bands).into_iter().enumerate() {
+                if means.cells[k][q].is_some() {
+                    cell_gain[k][q][c] = v;
+                }
+            }
+        }
+    }
+    Ok(Removal {
+        hr_bpm,
+        gain,
+        cell_gain,
+    })
+}
+
+/// The UV cell of `uv`.
+#[inline]
+fn cell_of([u, v]: [f64; 2]) -> usize {
+    let at = |x: f64| ((x * CELLS as f64) as usize).min(CELLS - 1);
+    at(v.clamp(0.0, 1.0)) * CELLS + at(u.clamp(0.0, 1.0))
+}
+
+/// Everything a driven video reads, checked before anything is written.
+struct Input {
+    frames: Frames,
+    landmarks: Vec<Landmarks>,
+    landmark_files: Vec<PathBuf>,
+    ppg: Vec<f64>,
+    ppg_describe: serde_json::Value,
+}
+
+fn read_input(job: &Job, video: &Path, lm_dir: &Path) -> Result<Input> {
+    let frames = Frames::load(video, None)?;
+    let t = frames.frames.len();
+    if t < 2 {
+        return Err(Error::input(video, "a video of at least 2 frames"));
+    }
+    let files = landmark_files(lm_dir, t)?;
+    let landmarks = files
+        .iter()
+        .map(|f| Landmarks::load(f, frames.width as u32, frames.height as u32))
+        .collect::<Result<Vec<_>>>()?;
+    let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
+    Ok(Input {
+        ppg: ppg.at_rate(job.fps, t)?,
+        ppg_describe: ppg.describe(),
+        frames,
+        landmarks,
+        landmark_files: files,
+    })
+}
+
+/// The 8-bit sRGB bytes of frame `k` (the input's own values).
+fn bytes_of(frame: &[f32]) -> Vec<u8> {
+    frame
+        .iter()
+        .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+        .collect()
+}
+
+fn png(w: usize, h: usize, rgb: Vec<u8>) -> Result<Vec<u8>> {
+    let img = image::RgbImage::from_raw(w as u32, h as u32, rgb)
+        .ok_or_else(|| Error::Internal("frame buffer".into()))?;
+    crate::io::png_bytes(img.into())
+}
+
+fn mask_png(w: usize, h: usize, mask: &[bool]) -> Result<Vec<u8>> {
+    let img = image::GrayImage::from_raw(
+        w as u32,
+        h as u32,
+        mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
+    )
+    .ok_or_else(|| Error::Internal("mask buffer".into()))?;
+    crate::io::png_bytes(img.into())
+}
+
+/// The skin's weighted mean linear RGB in every frame, whole and per UV cell.
+fn skin_means(geo: &Geometry, input: &Input, lin: &Linear) -> Result<SkinMeans> {
+    let mut frag = Fragments::empty();
+    let t = input.landmarks.len();
+    let mut means = SkinMeans {
+        whole: Vec::with_capacity(t),
+        cells: Vec::with_capacity(t),
+    };
+    for (k, lm) in input.landmarks.iter().enumerate() {
+        let skin = geo
+            .skin(lm, &mut frag)
+            .map_err(|e| Error::input(&input.landmark_files[k], e.to_string()))?;
+        let (mut acc, mut wsum) = ([0.0; 3], 0.0);
+        let mut cells = vec![([0.0; 3], 0.0); CELLS * CELLS];
+        let f = &input.frames.frames[k];
+        for ((&p, &w), &uv) in skin.pixels.iter().zip(&skin.weight).zip(&skin.uv) {
+            let cell = &mut cells[cell_of(uv)];
+            for c in 0..3 {
+                let v = w * lin.at(f[p * 3 + c]);
+                acc[c] += v;
+                cell.0[c] += v;
+            }
+            wsum += w;
+            cell.1 += w;
+        }
+        if wsum <= 0.0 {
+            return Err(Error::input(
+                &input.landmark_files[k],
+                "landmarks that put skin in the frame (none of the decomposition's skin is in view)",
+            ));
+        }
+        means.whole.push(acc.map(|a| a / wsum));
+        means.cells.push(
+            cells
+                .iter()
+                .map(|(a, w)| (*w > 0.0).then(|| a.map(|v| v / w)))
+                .collect(),
+        );
+    }
+    Ok(means)
+}
+
+/// Frame `k` driven: its 8-bit RGB and skin mask (weight > ½).
+fn driven_frame<L: Colour + ?Sized>(
+    (geo, input, lin): (&Geometry, &Input, &Linear),
+    k: usize,
+    (gain, scale, seed): (&[[f64; 3]], f64, u64),
+    lookup: &L,
+    frag: &mut Fragments,
+) -> Result<(Vec<u8>, Vec<bool>)> {
+    let skin = geo.skin(&input.landmarks[k], frag)?;
+    let (mut fmel, mut fblood, mut on) = (Vec::new(), Vec::new(), Vec::new());
+    crate::video::synthesize::maps::sample_maps(geo.source, &skin.uv, &mut fmel, &mut fblood, &mut on);
+    let (mut now, mut rest) = (Vec::new(), Vec::new());
+    lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
+    lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
+    let f = &input.frames.frames[k];
+    let mut rgb = bytes_of(f);
+    let mut mask = vec![false; geo.width * geo.height];
+    // The input is already 8-bit: a change under half a level would round back to the same
+    // byte every time. Uniform dither of one level makes the expected byte the exact value.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    for (j, (&p, &w)) in skin.pixels.iter().zip(&skin.weight).enumerate() {
+        if !on[j] {
+            continue;
+        }
+        let gain = gain[cell_of(skin.uv[j])];
+        for c in 0..3 {
+            let ratio = if rest[j][c] > 1e-12 && now[j][c].is_finite() {
+                (now[j][c] / rest[j][c]).clamp(0.01, 10.0)
+            } else {
+                1.0
+            };
+            let v = lin.at(f[p * 3 + c]) * (1.0 + w * (gain[c] * ratio - 1.0));
+            let d: f64 = rng.random::<f64>() - 0.5;
+            rgb[p * 3 + c] = (linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0 + d).round().clamp(0.0, 255.0) as u8;
+        }
+        mask[p] = w > 0.5;
+    }
+    Ok((rgb, mask))
+}
+
+/// Make one driven video (`job.video`), atomically into `job.out`.
+pub fn synthesize(
+    job: &Job,
+    force: bool,
+    backend: crate::backend::Backend,
+    progress: bool,
+) -> Result<Report> {
+    let started = std::time::Instant::now();
+    let video = job.video.as_deref().ok_or_else(|| Error::invalid("--video", "a video"))?;
+    let lm_dir = job.landmarks.as_deref().ok_or_else(|| {
+        Error::invalid(
+            "--landmarks",
+            "with --video, a folder of per-frame landmark CSVs (scripts/landmarks.py --video)",
+        )
+    })?;
+    let run = job.checkpoint.as_deref().ok_or_else(|| {
+        Error::invalid("--checkpoint", "with --video, a trained run to decompose frame 0")
+    })?;
+    if job.truth.is_some() || job.albedo.is_some() || job.photo.is_some() || job.skin_type.is_some() {
+        return Err(Error::invalid(
+            "--video",
+            "a driving video alone: not with --truth, --albedo, --photo or --skin-type",
+        ));
+    }
+    if !(job.fps.is_finite() && (6.0..=1000.0).contains(&job.fps)) {
+        return Err(Error::invalid("--fps", format!("the video's frame rate in [6, 1000], got {}", job.fps)));
+    }
+    let input = read_input(job, video, lm_dir)?;
+    let (w, h, t) = (input.frames.width, input.frames.height, input.frames.frames.len());
+    let preset = match job.preset {
+        Some(p) => p,
+        None => super::checkpoint_preset(run)?,
+    };
+    let staged = StagedDir::new(&job.out, force)?;
+    let root = staged.path();
+    // Frame 0 is the photo: unwrapped on its landmarks and decomposed.
+    let photo_dir = root.join("photo");
+    std::fs::create_dir_all(&photo_dir).map_err(|e| Error::io(&photo_dir, e))?;
+    let frame0 = photo_dir.join("frame_00000.png");
+    write_atomic(&frame0, &png(w, h, bytes_of(&input.frames.frames[0]))?)?;
+    let rounds = job.exposure.unwrap_or(super::photo::DEFAULT_EXPOSURE_ROUNDS);
+    let (source, start) = super::photo::from_photo(
+        &frame0,
+        &input.landmark_files[0],
+        run,
+        (rounds, job.photo_fit),
+        backend,
+    )?;
+    super::photo::write(&photo_dir, &start, &frame0, &input.landmark_files[0])?;
+    let mesh = Mesh::canonical()?;
+    let geo = Geometry { mesh: &mesh, source: &source, width: w, height: h };
+    let lin = Linear::new();
+    let means = skin_means(&geo, &input, &lin)?;
+    let removed = removal(&means, job.fps)?;
+    let scale = blood_scale(&input.ppg, job.fps, job.modulation.resolve(preset))?;
+    let spectral = Spectral::new(&source, preset)?;
+    let (m, b) = map_ranges(&source, &scale);
+    let table = RgbTable::build(&spectral, job.table_size, m, b)?;
+    let (frames_dir, masks_dir) = (root.join("frames"), root.join("masks"));
+    for d in [&frames_dir, &masks_dir] {
+        std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+    }
+    let bar = crate::progress::bar(t as u64, "drive", progress);
+    let every = write_driven(
+        (&geo, &input, &lin),
+        (&removed, &scale, job.seed.unwrap_or(0)),
+        &table,
+        (&frames_dir, &masks_dir),
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    write_atomic(&root.join("mask.png"), &mask_png(w, h, &every)?)?;
+    write_ppg_csv(root, job.fps, &input.ppg, &scale)?;
+    let mut own = String::from("frame,time_s,gain_r,gain_g,gain_b,skin_r,skin_g,skin_b\n");
+    for (k, (g, m)) in removed.gain.iter().zip(&means.whole).enumerate() {
+        own.push_str(&format!(
+            "{k},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}\n",
+            k as f64 / job.fps,
+            g[0], g[1], g[2], m[0], m[1], m[2]
+        ));
+    }
+    write_atomic(&root.join("removed.csv"), own.as_bytes())?;
+    let meta = json!({
+        "command": "synthesize",
+        "job": job,
+        "seed": job.seed.unwrap_or(0),
+        "driving": {
+            "video": video.display().to_string(),
+            "landmarks": lm_dir.display().to_string(),
+            "width": w, "height": h,
+            "own_hr_bpm": removed.hr_bpm,
+            "stop_bands_hz": removed.hr_bpm.map(|hr| [hr / 60.0, 2.0 * hr / 60.0]),
+            "stop_half_width_hz": STOP_HALF_WIDTH_HZ,
+            "stop_shoulder_hz": STOP_SHOULDER_HZ,
+            "uv_cells_per_side": CELLS,
+        },
+        "source": source.describe,
+        "ppg": input.ppg_describe,
+        "frames": t, "fps": job.fps, "width": w, "height": h,
+        "modulation": job.modulation.resolve(preset), "preset": preset,
+        "table_size": table.size,
+        "outputs": {
+            "frames": "frames/frame_NNNNN.png, 8-bit sRGB at the video's size: the input's pixels, the skin's pulse replaced",
+            "masks": "masks/mask_NNNNN.png: each frame's skin (the landmark mesh, the decomposition's mask, eyes, mouth and brows out, facing the camera)",
+            "mask.png": "pixels that are skin in every frame",
+            "ppg.csv": "ground truth at the video rate: our PPG and the blood scale applied to frame k",
+            "removed.csv": "per frame, the factor that took the video's own pulse out of the skin and the skin's mean linear RGB before",
+            "photo": "photo/: frame 0, its unwrap and its decomposition",
+        },
+        "versions": crate::io::versions(),
+    });
+    write_json(&root.join("meta.json"), &meta)?;
+    let out = staged.finish()?;
+    Ok(Report {
+        out,
+        frames: t,
+        size: w.max(h),
+        seconds_taken: started.elapsed().as_secs_f64(),
+        path: "table",
+        table_max_abs_err: None,
+    })
+}
+
+/// Drive every frame on up to 8 threads into `frames_dir` and `masks_dir`; the pixels that are
+/// skin in every frame.
+fn write_driven(
+    ctx: (&Geometry, &Input, &Linear),
+    (removed, scale, seed): (&Removal, &[f64], u64),
+    table: &RgbTable,
+    (frames_dir, masks_dir): (&Path, &Path),
+    bar: &indicatif::ProgressBar,
+) -> Result<Vec<bool>> {
+    let (geo, input) = (ctx.0, ctx.1);
+    let t = input.frames.frames.len();
+    let threads = std::thread::available_parallelism()
+        .map(|v| v.get())
+        .unwrap_or(1)
+        .clamp(1, 8);
+    let parts: Vec<Result<Option<Vec<bool>>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|worker| {
+                scope.spawn(move || -> Result<Option<Vec<bool>>> {
+                    let mut frag = Fragments::empty();
+                    let mut every: Option<Vec<bool>> = None;
+                    for k in (worker..t).step_by(threads) {
+                        let (rgb, mask) =
+                            driven_frame(ctx, k, (&removed.cell_gain[k], scale[k], seed), table, &mut frag)?;
+                        let path = frames_dir.join(format!("frame_{k:05}.png"));
+                        std::fs::write(&path, png(geo.width, geo.height, rgb)?)
+                            .map_err(|e| Error::io(&path, e))?;
+                        let path = masks_dir.join(format!("mask_{k:05}.png"));
+                        std::fs::write(&path, mask_png(geo.width, geo.height, &mask)?)
+                            .map_err(|e| Error::io(&path, e))?;
+                        every = Some(match every {
+                            None => mask,
+                            Some(a) => a.iter().zip(&mask).map(|(x, y)| *x && *y).collect(),
+                        });
+                        bar.inc(1);
+                    }
+                    Ok(every)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err(Error::Internal("a drive thread panicked".into()))))
+            .collect()
+    });
+    let mut every: Option<Vec<bool>> = None;
+    for p in parts {
+        if let Some(m) = p? {
+            every = Some(match every {
+                None => m,
+                Some(a) => a.iter().zip(&m).map(|(x, y)| *x && *y).collect(),
+            });
+        }
+    }
+    Ok(every.unwrap_or_else(|| vec![false; geo.width * geo.height]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_band_stop_takes_out_the_bands_and_keeps_the_rest() {
+        let fps = 30.0;
+        let n = 900;
+        let t = |i: usize| i as f64 / fps;
+        let own = |i: usize| 0.01 * (2.0 * std::f64::consts::PI * 1.1 * t(i)).sin();
+        let keep = |i: usize| 0.01 * (2.0 * std::f64::consts::PI * 1.9 * t(i)).sin();
+        let x: Vec<f64> = (0..n).map(|i| 0.5 + 0.001 * i as f64 / n as f64 + own(i) + keep(i)).collect();
+        let y = band_stop(&x, fps, &[1.1, 2.2]);
+        let err: f64 = (0..n)
+            .map(|i| (y[i] - (0.5 + 0.001 * i as f64 / n as f64 + keep(i))).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-3, "{err}");
+    }
+
+    #[test]
+    fn a_landmark_folder_missing_a_frame_names_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        for k in [0usize, 1, 3] {
+            std::fs::write(tmp.path().join(format!("frame_{k:05}.csv")), "index,x,y,z\n").unwrap();
+        }
+        let e = landmark_files(tmp.path(), 4).unwrap_err().to_string();
+        assert!(e.contains("frame_00002.csv is missing") && e.contains("4 frames"), "{e}");
+        assert_eq!(landmark_files(tmp.path(), 3).unwrap().len(), 3);
+    }
+}
