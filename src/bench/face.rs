@@ -418,3 +418,59 @@ pub fn anchored_speed(frames: usize) -> Result<String> {
         frames as f64 / took
     ))
 }
+
+/// A driven video (`synthesize --video`) at 128 px, `frames` frames, frames and masks written
+/// as PNG on both cores. A rendered face with `configs/video_face.toml`'s motion, noise and 8
+/// bits stands in for the real video, its landmarks written by `--write-landmarks`; the maps are
+/// a simulated face's (frame 0's decomposition costs once per video, not per frame). Set-up:
+/// reading the video and its landmarks; then both passes (the skin's traces and the removal,
+/// then the frames).
+pub fn driven_speed(frames: usize) -> Result<String> {
+    use crate::video::synthesize::drive;
+    let root = std::env::temp_dir().join(format!("biofacenet-driven-{}", std::process::id()));
+    let sim_dir = root.join("sim");
+    mesh_samples(&sim_dir, 3)?;
+    let real = root.join("real");
+    let mut job = face_job(
+        real.clone(),
+        "heartpy_data2_117hz",
+        sim_dir.join("sim_00002"),
+        1,
+        frames as f64 / 30.0,
+    );
+    job.write_landmarks = true;
+    crate::video::synthesize::synthesize(&job, true, crate::backend::Backend::Flex, false)?;
+    let driving = Job::new(root.join("driven"), "synthetic:hr=90,seed=1".into());
+    let t0 = Instant::now();
+    let input = drive::read_input(&driving, &real, &real.join("landmarks"))?;
+    let setup = t0.elapsed().as_secs_f64();
+    let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    let source = Source::from_truth(&sim_dir.join("sim_00002"), &scene)?;
+    let out = root.join("driven");
+    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
+    let opts = drive::DriveOptions {
+        preset: scene.spectral.preset,
+        modulation: Modulation::Depth {
+            depth: crate::video::synthesize::plan::DEFAULT_DEPTH,
+        },
+        table_size: 128,
+        fps: 30.0,
+        seed: 1,
+    };
+    let t0 = Instant::now();
+    drive::drive_frames(
+        &out,
+        &input,
+        &source,
+        &opts,
+        &indicatif::ProgressBar::hidden(),
+    )?;
+    let took = t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&root);
+    Ok(format!(
+        "| driven video | size | frames | set-up: read video + landmarks (s) | traces, removal, frames + masks as PNG (s, both cores) | frames/s |\n|---|---|---|---|---|---|\n| a rendered face, video_face.toml | {}×{} | {frames} | {setup:.2} | {took:.2} | {:.0} |\n",
+        input.frames.width,
+        input.frames.height,
+        frames as f64 / took
+    ))
+}

@@ -77,6 +77,7 @@ pub fn run(a: &Request, backend: Backend) -> Result<()> {
             let frames = if quick { 300 } else { 2100 };
             print!("{}", face::face_speed(frames)?);
             print!("\n{}", face::anchored_speed(frames)?);
+            print!("\n{}", face::driven_speed(frames)?);
         }
         "contact-sheet" => {
             let path = face::contact_sheet(a.out)?;

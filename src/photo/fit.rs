@@ -38,6 +38,11 @@ pub fn angles(r: &Mat3) -> (f64, f64, f64) {
     (yaw.to_degrees(), pitch.to_degrees(), roll.to_degrees())
 }
 
+/// The largest RMS distance, in the mesh's centimetres, between landmarks and the fitted mesh
+/// that still counts as a fit: about a tenth of a face's width. MediaPipe's landmarks of the
+/// sample photo are 0.59 cm off (an expression and MediaPipe's own error).
+pub const MAX_RMS_CM: f64 = 1.5;
+
 /// Fit the similarity taking `mesh` positions to `landmarks` in a `width`×`height` photo.
 /// A mirrored face (the best fit needs a reflection) is an error naming it.
 pub fn fit(mesh: &[[f64; 3]], landmarks: &[[f64; 3]], width: f64, height: f64) -> Result<Fit> {
@@ -101,6 +106,15 @@ pub fn fit(mesh: &[[f64; 3]], landmarks: &[[f64; 3]], width: f64, height: f64) -
         .sum::<f64>()
         / n)
         .sqrt();
+    let rms_cm = rms_px / scale;
+    if rms_cm.is_nan() || rms_cm > MAX_RMS_CM {
+        return Err(Error::invalid(
+            "landmarks",
+            format!(
+                "points the face mesh fits: after the best rotation, scale and shift they are {rms_cm:.2} cm (RMS) off the mesh, over {MAX_RMS_CM} cm (the sample photo's MediaPipe landmarks: 0.59 cm); not a face, or one MediaPipe got wrong"
+            ),
+        ));
+    }
     Ok(Fit {
         px_per_cm: scale,
         pose: Pose {
@@ -161,5 +175,19 @@ mod tests {
         let mirrored: Vec<[f64; 3]> = lm.iter().map(|p| [w - p[0], p[1], p[2]]).collect();
         let err = fit(&mesh, &mirrored, w, h).unwrap_err().to_string();
         assert!(err.contains("mirrored"), "{err}");
+        // Points 3 cm off this shape each way fit no similarity.
+        let shuffled: Vec<[f64; 3]> = lm
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let a = i as f64 * 2.39;
+                [p[0] + 3.0 * s * a.sin(), p[1] + 3.0 * s * a.cos(), p[2]]
+            })
+            .collect();
+        let err = fit(&mesh, &shuffled, w, h).unwrap_err().to_string();
+        assert!(
+            err.contains("the face mesh fits") && err.contains("cm"),
+            "{err}"
+        );
     }
 }

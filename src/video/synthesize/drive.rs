@@ -30,8 +30,6 @@ use crate::error::{Error, Result};
 use crate::io::{StagedDir, write_atomic, write_json};
 use crate::photo::landmarks::Landmarks;
 use crate::physics::image::{linear_to_srgb, srgb_to_linear};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
 use crate::render::pose::rotate;
 use crate::render::raster::{Fragments, NONE, Projected, rasterize_into};
@@ -41,6 +39,8 @@ use crate::video::synthesize::output::{Report, write_ppg_csv};
 use crate::video::synthesize::plan::{Job, blood_scale};
 use crate::video::synthesize::sources::Source;
 use crate::video::trace::Frames;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// Half the width of each stop band around the video's own HR and its 2nd harmonic, Hz
 /// (± 12 BPM: a real heart's rate wanders by a few BPM over a clip), and the raised-cosine
@@ -117,8 +117,9 @@ struct Geometry<'a> {
 }
 
 impl Geometry<'_> {
-    /// The skin of the frame whose landmarks are `lm` (rasterised into `frag`).
-    fn skin(&self, lm: &Landmarks, frag: &mut Fragments) -> Result<Skin> {
+    /// The skin of the frame whose landmarks are `lm`, read from `origin` (rasterised into
+    /// `frag`).
+    fn skin(&self, (lm, origin): (&Landmarks, &Path), frag: &mut Fragments) -> Result<Skin> {
         let (w, h) = (self.width, self.height);
         let side = w.max(h);
         let verts: Vec<Projected> = lm
@@ -131,7 +132,11 @@ impl Geometry<'_> {
             })
             .collect();
         rasterize_into(frag, &verts, &self.mesh.tris, side, false);
-        let fit = crate::photo::fit::fit(&self.mesh.positions, &lm.points, w as f64, h as f64)?;
+        let fit = crate::photo::fit::fit(&self.mesh.positions, &lm.points, w as f64, h as f64)
+            .map_err(|e| match e {
+                Error::Invalid { expected, .. } => Error::input(origin, expected),
+                e => e,
+            })?;
         let r = fit.pose.rotation();
         let normals: Vec<[f64; 3]> = self
             .mesh
@@ -270,6 +275,8 @@ fn gains(m: &[f64], fps: f64, bands: &[f64]) -> Vec<f64> {
 /// The video's own pulse out of the skin's colour `means`: its HR from POS on the whole skin,
 /// then each UV cell's trace (gaps filled from the nearest frames that show it) band-stopped
 /// around that HR and its 2nd harmonic.
+// A cell's index reads both its traces and its gains, frame by frame.
+#[allow(clippy::needless_range_loop)]
 pub fn removal(means: &SkinMeans, fps: f64) -> Result<Removal> {
     let t = means.whole.len();
     let pos = crate::video::pulse::trace(&means.whole, fps, crate::video::pulse::Method::Pos);
@@ -303,11 +310,12 @@ pub fn removal(means: &SkinMeans, fps: f64) -> Result<Removal> {
             while next + 1 < seen.len() && seen[next + 1] <= k {
                 next += 1;
             }
-            let near = if next + 1 < seen.len() && seen[next] < k && seen[next + 1] - k < k - seen[next] {
-                seen[next + 1]
-            } else {
-                seen[next]
-            };
+            let near =
+                if next + 1 < seen.len() && seen[next] < k && seen[next + 1] - k < k - seen[next] {
+                    seen[next + 1]
+                } else {
+                    seen[next]
+                };
             *f = means.cells[near][q].unwrap_or([0.0; 3]);
         }
         for c in 0..3 {
@@ -334,15 +342,17 @@ fn cell_of([u, v]: [f64; 2]) -> usize {
 }
 
 /// Everything a driven video reads, checked before anything is written.
-struct Input {
-    frames: Frames,
-    landmarks: Vec<Landmarks>,
-    landmark_files: Vec<PathBuf>,
-    ppg: Vec<f64>,
-    ppg_describe: serde_json::Value,
+pub struct Input {
+    pub frames: Frames,
+    pub landmarks: Vec<Landmarks>,
+    pub landmark_files: Vec<PathBuf>,
+    /// The PPG at the video's rate, one value per frame.
+    pub ppg: Vec<f64>,
+    pub ppg_describe: serde_json::Value,
 }
 
-fn read_input(job: &Job, video: &Path, lm_dir: &Path) -> Result<Input> {
+/// The video, its per-frame landmarks in `lm_dir` and `job`'s PPG at `job.fps`, checked.
+pub fn read_input(job: &Job, video: &Path, lm_dir: &Path) -> Result<Input> {
     let frames = Frames::load(video, None)?;
     let t = frames.frames.len();
     if t < 2 {
@@ -396,9 +406,7 @@ fn skin_means(geo: &Geometry, input: &Input, lin: &Linear) -> Result<SkinMeans> 
         cells: Vec::with_capacity(t),
     };
     for (k, lm) in input.landmarks.iter().enumerate() {
-        let skin = geo
-            .skin(lm, &mut frag)
-            .map_err(|e| Error::input(&input.landmark_files[k], e.to_string()))?;
+        let skin = geo.skin((lm, &input.landmark_files[k]), &mut frag)?;
         let (mut acc, mut wsum) = ([0.0; 3], 0.0);
         let mut cells = vec![([0.0; 3], 0.0); CELLS * CELLS];
         let f = &input.frames.frames[k];
@@ -437,9 +445,15 @@ fn driven_frame<L: Colour + ?Sized>(
     lookup: &L,
     frag: &mut Fragments,
 ) -> Result<(Vec<u8>, Vec<bool>)> {
-    let skin = geo.skin(&input.landmarks[k], frag)?;
+    let skin = geo.skin((&input.landmarks[k], &input.landmark_files[k]), frag)?;
     let (mut fmel, mut fblood, mut on) = (Vec::new(), Vec::new(), Vec::new());
-    crate::video::synthesize::maps::sample_maps(geo.source, &skin.uv, &mut fmel, &mut fblood, &mut on);
+    crate::video::synthesize::maps::sample_maps(
+        geo.source,
+        &skin.uv,
+        &mut fmel,
+        &mut fblood,
+        &mut on,
+    );
     let (mut now, mut rest) = (Vec::new(), Vec::new());
     lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
     lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
@@ -462,11 +476,76 @@ fn driven_frame<L: Colour + ?Sized>(
             };
             let v = lin.at(f[p * 3 + c]) * (1.0 + w * (gain[c] * ratio - 1.0));
             let d: f64 = rng.random::<f64>() - 0.5;
-            rgb[p * 3 + c] = (linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0 + d).round().clamp(0.0, 255.0) as u8;
+            rgb[p * 3 + c] = (linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0 + d)
+                .round()
+                .clamp(0.0, 255.0) as u8;
         }
         mask[p] = w > 0.5;
     }
     Ok((rgb, mask))
+}
+
+/// How a driven video's frames are made.
+pub struct DriveOptions {
+    pub preset: crate::physics::skin::Preset,
+    pub modulation: crate::video::synthesize::plan::Modulation,
+    pub table_size: usize,
+    pub fps: f64,
+    pub seed: u64,
+}
+
+/// The driven frames of `input` with the maps `source` into `root` (frames/, masks/, mask.png,
+/// ppg.csv, removed.csv): the removal and the colour table used.
+pub fn drive_frames(
+    root: &Path,
+    input: &Input,
+    source: &Source,
+    opts: &DriveOptions,
+    bar: &indicatif::ProgressBar,
+) -> Result<(Removal, RgbTable)> {
+    let (w, h) = (input.frames.width, input.frames.height);
+    let mesh = Mesh::canonical()?;
+    let geo = Geometry {
+        mesh: &mesh,
+        source,
+        width: w,
+        height: h,
+    };
+    let lin = Linear::new();
+    let means = skin_means(&geo, input, &lin)?;
+    let removed = removal(&means, opts.fps)?;
+    let scale = blood_scale(&input.ppg, opts.fps, opts.modulation)?;
+    let spectral = Spectral::new(source, opts.preset)?;
+    let (m, b) = map_ranges(source, &scale);
+    let table = RgbTable::build(&spectral, opts.table_size, m, b)?;
+    let (frames_dir, masks_dir) = (root.join("frames"), root.join("masks"));
+    for d in [&frames_dir, &masks_dir] {
+        std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+    }
+    let every = write_driven(
+        (&geo, input, &lin),
+        (&removed, &scale, opts.seed),
+        &table,
+        (&frames_dir, &masks_dir),
+        bar,
+    )?;
+    write_atomic(&root.join("mask.png"), &mask_png(w, h, &every)?)?;
+    write_ppg_csv(root, opts.fps, &input.ppg, &scale)?;
+    let mut own = String::from("frame,time_s,gain_r,gain_g,gain_b,skin_r,skin_g,skin_b\n");
+    for (k, (g, m)) in removed.gain.iter().zip(&means.whole).enumerate() {
+        own.push_str(&format!(
+            "{k},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}\n",
+            k as f64 / opts.fps,
+            g[0],
+            g[1],
+            g[2],
+            m[0],
+            m[1],
+            m[2]
+        ));
+    }
+    write_atomic(&root.join("removed.csv"), own.as_bytes())?;
+    Ok((removed, table))
 }
 
 /// Make one driven video (`job.video`), atomically into `job.out`.
@@ -477,7 +556,10 @@ pub fn synthesize(
     progress: bool,
 ) -> Result<Report> {
     let started = std::time::Instant::now();
-    let video = job.video.as_deref().ok_or_else(|| Error::invalid("--video", "a video"))?;
+    let video = job
+        .video
+        .as_deref()
+        .ok_or_else(|| Error::invalid("--video", "a video"))?;
     let lm_dir = job.landmarks.as_deref().ok_or_else(|| {
         Error::invalid(
             "--landmarks",
@@ -485,19 +567,30 @@ pub fn synthesize(
         )
     })?;
     let run = job.checkpoint.as_deref().ok_or_else(|| {
-        Error::invalid("--checkpoint", "with --video, a trained run to decompose frame 0")
+        Error::invalid(
+            "--checkpoint",
+            "with --video, a trained run to decompose frame 0",
+        )
     })?;
-    if job.truth.is_some() || job.albedo.is_some() || job.photo.is_some() || job.skin_type.is_some() {
+    if job.truth.is_some() || job.albedo.is_some() || job.photo.is_some() || job.skin_type.is_some()
+    {
         return Err(Error::invalid(
             "--video",
             "a driving video alone: not with --truth, --albedo, --photo or --skin-type",
         ));
     }
     if !(job.fps.is_finite() && (6.0..=1000.0).contains(&job.fps)) {
-        return Err(Error::invalid("--fps", format!("the video's frame rate in [6, 1000], got {}", job.fps)));
+        return Err(Error::invalid(
+            "--fps",
+            format!("the video's frame rate in [6, 1000], got {}", job.fps),
+        ));
     }
     let input = read_input(job, video, lm_dir)?;
-    let (w, h, t) = (input.frames.width, input.frames.height, input.frames.frames.len());
+    let (w, h, t) = (
+        input.frames.width,
+        input.frames.height,
+        input.frames.frames.len(),
+    );
     let preset = match job.preset {
         Some(p) => p,
         None => super::checkpoint_preset(run)?,
@@ -509,7 +602,9 @@ pub fn synthesize(
     std::fs::create_dir_all(&photo_dir).map_err(|e| Error::io(&photo_dir, e))?;
     let frame0 = photo_dir.join("frame_00000.png");
     write_atomic(&frame0, &png(w, h, bytes_of(&input.frames.frames[0]))?)?;
-    let rounds = job.exposure.unwrap_or(super::photo::DEFAULT_EXPOSURE_ROUNDS);
+    let rounds = job
+        .exposure
+        .unwrap_or(super::photo::DEFAULT_EXPOSURE_ROUNDS);
     let (source, start) = super::photo::from_photo(
         &frame0,
         &input.landmark_files[0],
@@ -518,39 +613,16 @@ pub fn synthesize(
         backend,
     )?;
     super::photo::write(&photo_dir, &start, &frame0, &input.landmark_files[0])?;
-    let mesh = Mesh::canonical()?;
-    let geo = Geometry { mesh: &mesh, source: &source, width: w, height: h };
-    let lin = Linear::new();
-    let means = skin_means(&geo, &input, &lin)?;
-    let removed = removal(&means, job.fps)?;
-    let scale = blood_scale(&input.ppg, job.fps, job.modulation.resolve(preset))?;
-    let spectral = Spectral::new(&source, preset)?;
-    let (m, b) = map_ranges(&source, &scale);
-    let table = RgbTable::build(&spectral, job.table_size, m, b)?;
-    let (frames_dir, masks_dir) = (root.join("frames"), root.join("masks"));
-    for d in [&frames_dir, &masks_dir] {
-        std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
-    }
     let bar = crate::progress::bar(t as u64, "drive", progress);
-    let every = write_driven(
-        (&geo, &input, &lin),
-        (&removed, &scale, job.seed.unwrap_or(0)),
-        &table,
-        (&frames_dir, &masks_dir),
-        &bar,
-    )?;
+    let opts = DriveOptions {
+        preset,
+        modulation: job.modulation.resolve(preset),
+        table_size: job.table_size,
+        fps: job.fps,
+        seed: job.seed.unwrap_or(0),
+    };
+    let (removed, table) = drive_frames(root, &input, &source, &opts, &bar)?;
     bar.finish_and_clear();
-    write_atomic(&root.join("mask.png"), &mask_png(w, h, &every)?)?;
-    write_ppg_csv(root, job.fps, &input.ppg, &scale)?;
-    let mut own = String::from("frame,time_s,gain_r,gain_g,gain_b,skin_r,skin_g,skin_b\n");
-    for (k, (g, m)) in removed.gain.iter().zip(&means.whole).enumerate() {
-        own.push_str(&format!(
-            "{k},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}\n",
-            k as f64 / job.fps,
-            g[0], g[1], g[2], m[0], m[1], m[2]
-        ));
-    }
-    write_atomic(&root.join("removed.csv"), own.as_bytes())?;
     let meta = json!({
         "command": "synthesize",
         "job": job,
@@ -568,7 +640,7 @@ pub fn synthesize(
         "source": source.describe,
         "ppg": input.ppg_describe,
         "frames": t, "fps": job.fps, "width": w, "height": h,
-        "modulation": job.modulation.resolve(preset), "preset": preset,
+        "modulation": opts.modulation, "preset": preset,
         "table_size": table.size,
         "outputs": {
             "frames": "frames/frame_NNNNN.png, 8-bit sRGB at the video's size: the input's pixels, the skin's pulse replaced",
@@ -614,8 +686,13 @@ fn write_driven(
                     let mut frag = Fragments::empty();
                     let mut every: Option<Vec<bool>> = None;
                     for k in (worker..t).step_by(threads) {
-                        let (rgb, mask) =
-                            driven_frame(ctx, k, (&removed.cell_gain[k], scale[k], seed), table, &mut frag)?;
+                        let (rgb, mask) = driven_frame(
+                            ctx,
+                            k,
+                            (&removed.cell_gain[k], scale[k], seed),
+                            table,
+                            &mut frag,
+                        )?;
                         let path = frames_dir.join(format!("frame_{k:05}.png"));
                         std::fs::write(&path, png(geo.width, geo.height, rgb)?)
                             .map_err(|e| Error::io(&path, e))?;
@@ -634,7 +711,10 @@ fn write_driven(
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err(Error::Internal("a drive thread panicked".into()))))
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(Error::Internal("a drive thread panicked".into())))
+            })
             .collect()
     });
     let mut every: Option<Vec<bool>> = None;
@@ -660,7 +740,9 @@ mod tests {
         let t = |i: usize| i as f64 / fps;
         let own = |i: usize| 0.01 * (2.0 * std::f64::consts::PI * 1.1 * t(i)).sin();
         let keep = |i: usize| 0.01 * (2.0 * std::f64::consts::PI * 1.9 * t(i)).sin();
-        let x: Vec<f64> = (0..n).map(|i| 0.5 + 0.001 * i as f64 / n as f64 + own(i) + keep(i)).collect();
+        let x: Vec<f64> = (0..n)
+            .map(|i| 0.5 + 0.001 * i as f64 / n as f64 + own(i) + keep(i))
+            .collect();
         let y = band_stop(&x, fps, &[1.1, 2.2]);
         let err: f64 = (0..n)
             .map(|i| (y[i] - (0.5 + 0.001 * i as f64 / n as f64 + keep(i))).abs())
@@ -672,10 +754,17 @@ mod tests {
     fn a_landmark_folder_missing_a_frame_names_it() {
         let tmp = tempfile::tempdir().unwrap();
         for k in [0usize, 1, 3] {
-            std::fs::write(tmp.path().join(format!("frame_{k:05}.csv")), "index,x,y,z\n").unwrap();
+            std::fs::write(
+                tmp.path().join(format!("frame_{k:05}.csv")),
+                "index,x,y,z\n",
+            )
+            .unwrap();
         }
         let e = landmark_files(tmp.path(), 4).unwrap_err().to_string();
-        assert!(e.contains("frame_00002.csv is missing") && e.contains("4 frames"), "{e}");
+        assert!(
+            e.contains("frame_00002.csv is missing") && e.contains("4 frames"),
+            "{e}"
+        );
         assert_eq!(landmark_files(tmp.path(), 3).unwrap().len(), 3);
     }
 }
