@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# A network trained on real faces reading ours (issue 33): rPPG-Toolbox's released PhysNet
+# weights, through `rppg evaluate` (the toolbox's preprocessing: one face box from the first
+# frame enlarged 1.5×, 72 × 72 area-resized, DiffNormalized chunks of 128; and its
+# post-processing: detrend λ 100, 0.6–3.3 Hz band-pass, periodogram), on
+#   rendered/ — one simulated face of each Fitzpatrick type I–VI (the layered skin model, mesh
+#               layout), rendered 30 s with configs/video_face.toml (webcam exposure, noise,
+#               8 bits, head motion), each at its own synthetic HR;
+#   anchored/ — with CHECKPOINT=RUN, the sample photo as a photo-anchored video re-toned to
+#               each type (`synthesize --photo --skin-type`), 256 px.
+# The weights are not shipped (Responsible AI Licence): WEIGHTS=DIR holds the toolbox's
+# final_model_release/{PURE,UBFC-rPPG}_PhysNet_DiffNormalized.pth.
+# Usage: WEIGHTS=DIR [CHECKPOINT=RUN] scripts/toolbox_physnet_check.sh [OUT]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-runs/toolbox_check}
+: "${WEIGHTS:?WEIGHTS=DIR, the folder holding the rPPG-Toolbox PhysNet .pth files}"
+BIN=target/release/biofacenet
+cargo build --release --quiet
+mkdir -p "$OUT"
+[ -d "$OUT/sim" ] || $BIN simulate --out "$OUT/sim" --count 6 --size 128 --seed 7 --layout mesh --preset layered > /dev/null
+hrs=(58 66 74 83 95 108)
+mkdir -p "$OUT/rendered"
+for k in 0 1 2 3 4 5; do
+  v="$OUT/rendered/sim_0000$k"
+  [ -d "$v" ] || $BIN synthesize --truth "$OUT/sim/sim_0000$k" --ppg "synthetic:hr=${hrs[$k]},seed=$k" \
+      --scene configs/video_face.toml --seconds 30 --seed $k --out "$v" > /dev/null
+done
+sets=(rendered)
+if [ -n "${CHECKPOINT:-}" ]; then
+  mkdir -p "$OUT/anchored"
+  printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\n' > "$OUT/anchored.toml"
+  for k in 1 2 3 4 5 6; do
+    v="$OUT/anchored/type$k"
+    [ -d "$v" ] || $BIN synthesize --photo data/samples/astronaut.png --landmarks data/samples/astronaut_landmarks.csv \
+        --checkpoint "$CHECKPOINT" --skin-type $k --ppg "synthetic:hr=${hrs[$((k - 1))]},seed=$k" \
+        --scene "$OUT/anchored.toml" --seconds 30 --seed $k --out "$v" > /dev/null
+  done
+  sets+=(anchored)
+fi
+for set in "${sets[@]}"; do
+  for w in PURE UBFC-rPPG; do
+    echo "== $w PhysNet on $set/"
+    $BIN rppg evaluate --checkpoint "$WEIGHTS/${w}_PhysNet_DiffNormalized.pth" --data "$OUT/$set" --split all \
+        --baselines --cache "$OUT/cache" > "$OUT/${set}_$w.json"
+    python3 - "$OUT/${set}_$w.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+print("| video | type | label HR | PhysNet | POS | CHROM |")
+print("|---|---|---|---|---|---|")
+for v in d["videos"]:
+    print(f"| {v['video'].rsplit('/', 1)[-1]} | {v.get('skin_type')} | {v['hr_label_bpm']:.1f} | "
+          f"{v['hr_pred_bpm']:.1f} | {v['pos']['hr_pred_bpm']:.1f} | {v['chrom']['hr_pred_bpm']:.1f} |")
+PY
+  done
+done
