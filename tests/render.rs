@@ -323,10 +323,17 @@ fn the_face_has_eyes_brows_and_a_mouth_that_are_not_skin() {
     let count = |f: &biofacenet::render::Frame, p: &dyn Fn(&[f64]) -> bool| {
         f.rgb.chunks_exact(3).filter(|c| p(c)).count()
     };
-    // Sclera: brighter than the skin; only with the features.
-    let sclera = |c: &[f64]| c[0] > 0.3 && c[1] > 0.28;
+    // Sclera: greyer than the skin (G/R 0.9 against 0.75); only with the features; in its
+    // socket's shadow, darker than its albedo under this light (R 0.40 before the lids).
+    let sclera = |c: &[f64]| c[0] > 0.05 && c[1] / c[0] > 0.85;
     assert_eq!(count(&without, &sclera), 0);
     assert!(count(&with, &sclera) >= 10, "{}", count(&with, &sclera));
+    let brightest = with
+        .rgb
+        .chunks_exact(3)
+        .filter(|c| sclera(c))
+        .fold(0.0f64, |m, c| m.max(c[0]));
+    assert!(brightest < 0.3, "the sclera is not shadowed: R {brightest}");
     // Pupils, lashes, brows: darker than the skin and every non-skin part before.
     let dark = |c: &[f64]| c[0] < 0.014 && c[0] > 0.0;
     assert!(count(&with, &dark) > count(&without, &dark) + 50);

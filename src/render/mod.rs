@@ -132,11 +132,17 @@ pub struct Renderer<'a> {
 }
 
 impl Renderer<'_> {
-    /// The albedo of a covered sample off the skin at `uv`.
+    /// The albedo of a covered sample off the skin at `uv` (with the features, the eyeballs sit
+    /// in their sockets' shadow: the socket's occlusion darkens them as it does the skin).
     #[inline]
     fn non_skin_at(&self, [u, v]: [f64; 2]) -> [f64; 3] {
         if self.features {
-            features::albedo(u, v).unwrap_or(self.non_skin)
+            features::albedo(u, v)
+                .map(|a| {
+                    let o = features::occlusion(u, v);
+                    a.map(|c| c * o)
+                })
+                .unwrap_or(self.non_skin)
         } else {
             self.non_skin
         }
