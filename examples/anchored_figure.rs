@@ -21,7 +21,12 @@ fn open(p: &Path) -> Result<image::DynamicImage> {
 }
 
 fn tile(p: &Path) -> Result<RgbImage> {
-    Ok(resize(&open(p)?.to_rgb8(), SIDE, SIDE, FilterType::Triangle))
+    Ok(resize(
+        &open(p)?.to_rgb8(),
+        SIDE,
+        SIDE,
+        FilterType::Triangle,
+    ))
 }
 
 fn frame(dir: &Path, k: usize) -> std::path::PathBuf {
@@ -43,12 +48,21 @@ fn main() -> Result<()> {
     let yaw: Vec<f64> = poses
         .lines()
         .skip(1)
-        .map(|l| l.split(',').nth(2).and_then(|v| v.parse().ok()).unwrap_or(0.0))
+        .map(|l| {
+            l.split(',')
+                .nth(2)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.0)
+        })
         .collect();
     let by_yaw = |most: bool| {
         (0..yaw.len())
             .max_by(|&a, &b| {
-                let (x, y) = if most { (yaw[a], yaw[b]) } else { (yaw[b], yaw[a]) };
+                let (x, y) = if most {
+                    (yaw[a], yaw[b])
+                } else {
+                    (yaw[b], yaw[a])
+                };
                 x.total_cmp(&y)
             })
             .unwrap_or(0)

@@ -5,7 +5,10 @@
 //!
 //!   out(p) = photo(x₀(p)) · [c(fmel, fblood · s_t) · S(n_t)] / [c(fmel, fblood) · S(n₀)]
 //!
-//! on skin, `photo(x₀(p))` elsewhere. x₀(p) is where the point of the mesh seen at p lay in the
+//! on skin, `photo(x₀(p))` elsewhere. A re-toned face (`--skin-type`) also moves by
+//! c(the type's maps) / c(the photo's maps) at rest over the whole face but the eye and mouth
+//! openings, the skin's ratio carried onto the brows, nostrils and the mask's holes (so they
+//! keep no halo of the photo's tone); only the skin pulses. x₀(p) is where the point of the mesh seen at p lay in the
 //! photo (the barycentrics of p's triangle at frame t applied to that triangle's corners at
 //! rest: a warp of the mesh's triangles); c the skin colour of the maps (the decoder), S the SH
 //! shading of the photo's light at the point's normal now and at rest. Off the mesh, each pixel
@@ -51,6 +54,95 @@ pub struct Anchor {
     /// The maps the photo shows, where the video's are re-toned (`--skin-type`): the rest
     /// colour is theirs, so the skin moves from the photo's tone to the type's.
     photo_maps: Option<Source>,
+    /// With `photo_maps`: the re-tone's colour ratio per texel of the maps, carried from the
+    /// skin into the texels around it (brows, nostrils, the mask's holes), made at the first
+    /// frame.
+    retone: std::sync::OnceLock<Vec<[f64; 3]>>,
+}
+
+/// The re-tone's ratio c(video's maps) / c(photo's maps) per texel where both are skin, then
+/// spread outward: each pass gives every texel without a value the mean of its 4-neighbours'
+/// that have one, until none is left (1 where no texel is skin).
+fn retone_field<L: Colour + ?Sized>(video: &Source, photo: &Source, lookup: &L) -> Vec<[f64; 3]> {
+    let n = video.size;
+    let mut field: Vec<Option<[f64; 3]>> = (0..n * n)
+        .map(|k| {
+            (video.mask[k] && photo.mask.get(k).copied().unwrap_or(false)).then(|| {
+                let (a, b) = (
+                    lookup.rgb(video.fmel[k], video.fblood[k]),
+                    lookup.rgb(photo.fmel[k], photo.fblood[k]),
+                );
+                std::array::from_fn(|c| {
+                    if b[c] > 1e-12 && a[c].is_finite() {
+                        (a[c] / b[c]).clamp(0.01, 10.0)
+                    } else {
+                        1.0
+                    }
+                })
+            })
+        })
+        .collect();
+    if field.iter().all(Option::is_none) {
+        return vec![[1.0; 3]; n * n];
+    }
+    loop {
+        let mut next = field.clone();
+        let mut filled = 0;
+        for y in 0..n {
+            for x in 0..n {
+                if field[y * n + x].is_some() {
+                    continue;
+                }
+                let (mut acc, mut cnt) = ([0.0; 3], 0.0);
+                let near = [
+                    (x > 0).then(|| y * n + x - 1),
+                    (x + 1 < n).then(|| y * n + x + 1),
+                    (y > 0).then(|| (y - 1) * n + x),
+                    (y + 1 < n).then(|| (y + 1) * n + x),
+                ];
+                for q in near.into_iter().flatten() {
+                    if let Some(v) = field[q] {
+                        for c in 0..3 {
+                            acc[c] += v[c];
+                        }
+                        cnt += 1.0;
+                    }
+                }
+                if cnt > 0.0 {
+                    next[y * n + x] = Some(acc.map(|a| a / cnt));
+                    filled += 1;
+                }
+            }
+        }
+        field = next;
+        if filled == 0 {
+            break;
+        }
+    }
+    field.into_iter().map(|v| v.unwrap_or([1.0; 3])).collect()
+}
+
+/// `field` (n² texels, centres at (i + 0.5) / n) at (u, v), bilinearly.
+fn field_at(field: &[[f64; 3]], n: usize, u: f64, v: f64) -> [f64; 3] {
+    let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (tx, ty) = (x - x0, y - y0);
+    let at = |xi: f64, yi: f64| {
+        let (xi, yi) = (
+            xi.clamp(0.0, (n - 1) as f64) as usize,
+            yi.clamp(0.0, (n - 1) as f64) as usize,
+        );
+        field[yi * n + xi]
+    };
+    let (a, b, c, d) = (
+        at(x0, y0),
+        at(x0 + 1.0, y0),
+        at(x0, y0 + 1.0),
+        at(x0 + 1.0, y0 + 1.0),
+    );
+    std::array::from_fn(|k| {
+        (1.0 - ty) * ((1.0 - tx) * a[k] + tx * b[k]) + ty * ((1.0 - tx) * c[k] + tx * d[k])
+    })
 }
 
 /// The photo box-filtered to `side`² (each output pixel the mean of the photo pixels it
@@ -176,6 +268,7 @@ impl Anchor {
             rest_normals,
             face_px: (hi - lo).max(1.0),
             photo_maps: None,
+            retone: std::sync::OnceLock::new(),
         })
     }
 
@@ -251,16 +344,15 @@ impl Anchor {
         sample_maps(source, &samples.uv, &mut fmel, &mut fblood, &mut on_skin);
         let (mut now, mut rest) = (Vec::new(), Vec::new());
         lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
-        if let Some(maps) = &self.photo_maps {
-            let (mut m0, mut b0, mut on0) = (Vec::new(), Vec::new(), Vec::new());
-            sample_maps(maps, &samples.uv, &mut m0, &mut b0, &mut on0);
-            lookup.rgb_scaled(&m0, &b0, 1.0, &mut rest);
-            for (on, o0) in on_skin.iter_mut().zip(&on0) {
-                *on &= *o0;
-            }
-        } else {
-            lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
-        }
+        lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
+        // A re-toned face: the colour moves from the photo's maps to the video's over the whole
+        // face but the eye and mouth openings (the field carries the skin's ratio onto brows,
+        // nostrils and the mask's holes), and only the skin pulses.
+        let retone = self.photo_maps.as_ref().map(|maps| {
+            self.retone
+                .get_or_init(|| retone_field(source, maps, lookup))
+                .as_slice()
+        });
         let grid = self.displacement(&pose);
         let step = n as f64 / (GRID - 1) as f64;
         let k9 = deca_constants();
@@ -292,6 +384,14 @@ impl Anchor {
                 std::array::from_fn(|c| (0..3).map(|i| b[i] * self.rest_xy[tri[i]][c]).sum());
             let mut c = self.photo.bilinear(x0[0], x0[1]);
             let [u, v] = samples.uv[j];
+            if let Some(field) = retone
+                && !in_canonical_opening(u, v)
+            {
+                let r = field_at(field, source.size, u, v);
+                for ch in 0..3 {
+                    c[ch] *= r[ch];
+                }
+            }
             let is_skin = on_skin[j]
                 && samples.facing[j]
                 && !in_canonical_opening(u, v)
@@ -320,5 +420,68 @@ impl Anchor {
             rgb.extend(c);
         }
         Frame { rgb, skin }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_retone_field_is_the_ratio_on_skin_and_spreads_into_the_holes() {
+        let scene = crate::scene::Scene::default();
+        let sim = crate::simulate::Simulator::new(16, &scene)
+            .unwrap()
+            .with_layout(crate::simulate::Layout::Mesh)
+            .unwrap();
+        let photo = Source::from_sample(&sim.sample(3, 1).unwrap(), 16, &scene).unwrap();
+        let mut video = photo.clone();
+        for m in &mut video.fmel {
+            *m *= 3.0;
+        }
+        // A hole in the skin (a brow, a nostril): not skin in either map.
+        let hole = (0..photo.mask.len())
+            .find(|&k| {
+                let (x, y) = (k % 16, k / 16);
+                (1..15).contains(&x)
+                    && (1..15).contains(&y)
+                    && [k - 1, k + 1, k - 16, k + 16]
+                        .iter()
+                        .all(|&q| photo.mask[q])
+                    && photo.mask[k]
+            })
+            .expect("a skin texel with skin all round");
+        video.mask[hole] = false;
+        let colour = |m: f64, b: f64| [0.5 - m, 0.4 - m - b, 0.3 - 0.5 * m];
+        let field = retone_field(&video, &photo, &colour);
+        for k in 0..field.len() {
+            assert!(field[k].iter().all(|v| v.is_finite() && *v > 0.0), "{k}");
+            if video.mask[k] && photo.mask[k] {
+                let (a, b) = (
+                    colour(video.fmel[k], video.fblood[k]),
+                    colour(photo.fmel[k], photo.fblood[k]),
+                );
+                for c in 0..3 {
+                    assert!((field[k][c] - (a[c] / b[c]).clamp(0.01, 10.0)).abs() < 1e-12);
+                }
+            }
+        }
+        // The hole takes its four skin neighbours' mean, not 1 (the photo's own tone).
+        for c in 0..3 {
+            let mean = [hole - 1, hole + 1, hole - 16, hole + 16]
+                .iter()
+                .map(|&q| field[q][c])
+                .sum::<f64>()
+                / 4.0;
+            assert!((field[hole][c] - mean).abs() < 1e-12);
+            assert!((field[hole][c] - 1.0).abs() > 1e-3);
+        }
+        // Bilinear between texel centres.
+        let n = 16;
+        let at = field_at(&field, n, (3.5 + 0.25) / n as f64, 7.5 / n as f64);
+        for c in 0..3 {
+            let want = 0.75 * field[7 * n + 3][c] + 0.25 * field[7 * n + 4][c];
+            assert!((at[c] - want).abs() < 1e-12);
+        }
     }
 }
