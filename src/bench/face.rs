@@ -469,8 +469,8 @@ pub fn driven_speed(frames: usize) -> Result<String> {
     let _ = std::fs::remove_dir_all(&root);
     Ok(format!(
         "| driven video | size | frames | set-up: read video + landmarks (s) | traces, removal, frames + masks as PNG (s, both cores) | frames/s |\n|---|---|---|---|---|---|\n| a rendered face, video_face.toml | {}×{} | {frames} | {setup:.2} | {took:.2} | {:.0} |\n",
-        input.frames.width,
-        input.frames.height,
+        input.width,
+        input.height,
         frames as f64 / took
     ))
 }

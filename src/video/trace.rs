@@ -6,14 +6,14 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 
 /// A scratch folder removed on drop.
-struct Scratch(PathBuf);
+pub struct Scratch(pub PathBuf);
 impl Drop for Scratch {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
-fn tempdir_for(video: &Path) -> Result<Scratch> {
+pub(crate) fn tempdir_for(video: &Path) -> Result<Scratch> {
     let dir = std::env::temp_dir().join(format!(
         "biofacenet-decode-{}-{}",
         std::process::id(),
@@ -27,7 +27,7 @@ fn tempdir_for(video: &Path) -> Result<Scratch> {
 }
 
 /// The PNG files of `dir`, sorted by name.
-fn png_files(dir: &Path) -> Result<Vec<PathBuf>> {
+pub(crate) fn png_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))

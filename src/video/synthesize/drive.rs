@@ -82,7 +82,7 @@ pub fn landmark_files(dir: &Path, frames: usize) -> Result<Vec<PathBuf>> {
     ))
 }
 
-/// The linear value of an sRGB-encoded sample in [0, 1] (8-bit values through a table).
+/// The linear value of an 8-bit sRGB sample, through a table.
 struct Linear([f64; 256]);
 
 impl Linear {
@@ -91,13 +91,8 @@ impl Linear {
     }
 
     #[inline]
-    fn at(&self, v: f32) -> f64 {
-        let k = (v * 255.0).round();
-        if (k / 255.0 - v).abs() < 1e-6 {
-            self.0[k as usize]
-        } else {
-            srgb_to_linear(v as f64)
-        }
+    fn at(&self, v: u8) -> f64 {
+        self.0[v as usize]
     }
 }
 
@@ -341,9 +336,22 @@ fn cell_of([u, v]: [f64; 2]) -> usize {
     at(v.clamp(0.0, 1.0)) * CELLS + at(u.clamp(0.0, 1.0))
 }
 
+/// A driving video's frames: read one at a time from PNG files (a frames folder, or an encoded
+/// file FFmpeg decoded into scratch), or held in memory (an AVI, a .npy), 8-bit sRGB.
+pub enum VideoFrames {
+    Files {
+        files: Vec<PathBuf>,
+        _scratch: Option<crate::video::trace::Scratch>,
+    },
+    Memory(Vec<Vec<u8>>),
+}
+
 /// Everything a driven video reads, checked before anything is written.
 pub struct Input {
-    pub frames: Frames,
+    pub frames: VideoFrames,
+    pub width: usize,
+    pub height: usize,
+    pub count: usize,
     pub landmarks: Vec<Landmarks>,
     pub landmark_files: Vec<PathBuf>,
     /// The PPG at the video's rate, one value per frame.
@@ -351,29 +359,110 @@ pub struct Input {
     pub ppg_describe: serde_json::Value,
 }
 
+impl Input {
+    /// Frame `k`, 8-bit sRGB [H·W·3].
+    pub fn frame(&self, k: usize) -> Result<Vec<u8>> {
+        match &self.frames {
+            VideoFrames::Memory(v) => Ok(v[k].clone()),
+            VideoFrames::Files { files, .. } => {
+                let f = &files[k];
+                let img = image::open(f)
+                    .map_err(|e| Error::input(f, format!("a PNG frame ({e})")))?
+                    .to_rgb8();
+                if (img.width() as usize, img.height() as usize) != (self.width, self.height) {
+                    return Err(Error::input(
+                        f,
+                        format!(
+                            "frames of one size ({}×{}); frame {k} differs",
+                            self.width, self.height
+                        ),
+                    ));
+                }
+                Ok(img.into_raw())
+            }
+        }
+    }
+}
+
+/// The frames of `video` and their size: PNG files are listed and their headers checked (read
+/// one at a time later); an encoded file is decoded into scratch; an AVI or a .npy is loaded.
+fn open_frames(video: &Path) -> Result<(VideoFrames, usize, usize, usize)> {
+    let is_avi = video
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("avi"));
+    let folder = |dir: &Path, scratch| -> Result<(VideoFrames, usize, usize, usize)> {
+        let dir = if dir.join("frames").is_dir() {
+            dir.join("frames")
+        } else {
+            dir.to_path_buf()
+        };
+        let files = crate::video::trace::png_files(&dir)?;
+        let Some(first) = files.first() else {
+            return Err(Error::input(&dir, "a folder of PNG frames"));
+        };
+        let size = |f: &Path| {
+            image::image_dimensions(f).map_err(|e| Error::input(f, format!("a PNG frame ({e})")))
+        };
+        let (w, h) = size(first)?;
+        for (k, f) in files.iter().enumerate() {
+            if size(f)? != (w, h) {
+                return Err(Error::input(
+                    f,
+                    format!("frames of one size ({w}×{h}); frame {k} differs"),
+                ));
+            }
+        }
+        let n = files.len();
+        Ok((
+            VideoFrames::Files {
+                files,
+                _scratch: scratch,
+            },
+            w as usize,
+            h as usize,
+            n,
+        ))
+    };
+    if video.is_dir() && !video.join("vid.avi").is_file() {
+        return folder(video, None);
+    }
+    if video.is_file() && !is_avi && crate::video::ffmpeg::is_video_file(video) {
+        let tmp = crate::video::trace::tempdir_for(video)?;
+        crate::video::ffmpeg::decode(video, &tmp.0)?;
+        let dir = tmp.0.clone();
+        return folder(&dir, Some(tmp));
+    }
+    let f = Frames::load(video, None)?;
+    let bytes = f.frames.iter().map(|v| bytes_of(v)).collect::<Vec<_>>();
+    let n = bytes.len();
+    Ok((VideoFrames::Memory(bytes), f.width, f.height, n))
+}
+
 /// The video, its per-frame landmarks in `lm_dir` and `job`'s PPG at `job.fps`, checked.
 pub fn read_input(job: &Job, video: &Path, lm_dir: &Path) -> Result<Input> {
-    let frames = Frames::load(video, None)?;
-    let t = frames.frames.len();
+    let (frames, width, height, t) = open_frames(video)?;
     if t < 2 {
         return Err(Error::input(video, "a video of at least 2 frames"));
     }
     let files = landmark_files(lm_dir, t)?;
     let landmarks = files
         .iter()
-        .map(|f| Landmarks::load(f, frames.width as u32, frames.height as u32))
+        .map(|f| Landmarks::load(f, width as u32, height as u32))
         .collect::<Result<Vec<_>>>()?;
     let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
     Ok(Input {
         ppg: ppg.at_rate(job.fps, t)?,
         ppg_describe: ppg.describe(),
         frames,
+        width,
+        height,
+        count: t,
         landmarks,
         landmark_files: files,
     })
 }
 
-/// The 8-bit sRGB bytes of frame `k` (the input's own values).
+/// 8-bit sRGB bytes of values in [0, 1].
 fn bytes_of(frame: &[f32]) -> Vec<u8> {
     frame
         .iter()
@@ -409,7 +498,7 @@ fn skin_means(geo: &Geometry, input: &Input, lin: &Linear) -> Result<SkinMeans> 
         let skin = geo.skin((lm, &input.landmark_files[k]), &mut frag)?;
         let (mut acc, mut wsum) = ([0.0; 3], 0.0);
         let mut cells = vec![([0.0; 3], 0.0); CELLS * CELLS];
-        let f = &input.frames.frames[k];
+        let f = input.frame(k)?;
         for ((&p, &w), &uv) in skin.pixels.iter().zip(&skin.weight).zip(&skin.uv) {
             let cell = &mut cells[cell_of(uv)];
             for c in 0..3 {
@@ -457,8 +546,8 @@ fn driven_frame<L: Colour + ?Sized>(
     let (mut now, mut rest) = (Vec::new(), Vec::new());
     lookup.rgb_scaled(&fmel, &fblood, scale, &mut now);
     lookup.rgb_scaled(&fmel, &fblood, 1.0, &mut rest);
-    let f = &input.frames.frames[k];
-    let mut rgb = bytes_of(f);
+    let f = input.frame(k)?;
+    let mut rgb = f.clone();
     let mut mask = vec![false; geo.width * geo.height];
     // The input is already 8-bit: a change under half a level would round back to the same
     // byte every time. Uniform dither of one level makes the expected byte the exact value.
@@ -503,7 +592,7 @@ pub fn drive_frames(
     opts: &DriveOptions,
     bar: &indicatif::ProgressBar,
 ) -> Result<(Removal, RgbTable)> {
-    let (w, h) = (input.frames.width, input.frames.height);
+    let (w, h) = (input.width, input.height);
     let mesh = Mesh::canonical()?;
     let geo = Geometry {
         mesh: &mesh,
@@ -586,11 +675,7 @@ pub fn synthesize(
         ));
     }
     let input = read_input(job, video, lm_dir)?;
-    let (w, h, t) = (
-        input.frames.width,
-        input.frames.height,
-        input.frames.frames.len(),
-    );
+    let (w, h, t) = (input.width, input.height, input.count);
     let preset = match job.preset {
         Some(p) => p,
         None => super::checkpoint_preset(run)?,
@@ -601,7 +686,7 @@ pub fn synthesize(
     let photo_dir = root.join("photo");
     std::fs::create_dir_all(&photo_dir).map_err(|e| Error::io(&photo_dir, e))?;
     let frame0 = photo_dir.join("frame_00000.png");
-    write_atomic(&frame0, &png(w, h, bytes_of(&input.frames.frames[0]))?)?;
+    write_atomic(&frame0, &png(w, h, input.frame(0)?)?)?;
     let rounds = job
         .exposure
         .unwrap_or(super::photo::DEFAULT_EXPOSURE_ROUNDS);
@@ -674,7 +759,7 @@ fn write_driven(
     bar: &indicatif::ProgressBar,
 ) -> Result<Vec<bool>> {
     let (geo, input) = (ctx.0, ctx.1);
-    let t = input.frames.frames.len();
+    let t = input.count;
     let threads = std::thread::available_parallelism()
         .map(|v| v.get())
         .unwrap_or(1)
