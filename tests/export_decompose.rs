@@ -361,6 +361,27 @@ fn synthesize_from_the_sample_photo() {
         shaded >= plain - 1e-9,
         "{shaded} dB with shading, {plain} without"
     );
+    // `--maps-at albedo`: the maps at the unwrap's own size, each texel refitted under the
+    // run-size fit's light and camera, closer to the albedo than the 16² maps upsampled.
+    assert!(src.get("maps_refit").is_none());
+    let fine_out = tmp.path().join("video_fine");
+    let r = synth(
+        &sample("astronaut_landmarks.csv"),
+        &fine_out,
+        &["--maps-at", "albedo", "--exposure", "0"],
+    );
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let meta_f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fine_out.join("meta.json")).unwrap())
+            .unwrap();
+    let refit = &meta_f["source"]["maps_refit"];
+    let unwrap_size = biofacenet::photo::unwrap::UnwrapOptions::default().size as u64;
+    assert_eq!(refit["size"].as_u64(), Some(unwrap_size), "{refit}");
+    let (up, fitted) = (
+        refit["relative_error_upsampled"].as_f64().unwrap(),
+        refit["relative_error_refit"].as_f64().unwrap(),
+    );
+    assert!(fitted.is_finite() && fitted < up, "{fitted} against {up}");
     // The render is lit by the photo's SH light at the decoder's scale.
     let (lit, est) = (&meta["scene"]["render"]["sh"], &src["sh_unwrapped"]);
     for j in 0..9 {

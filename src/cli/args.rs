@@ -302,6 +302,12 @@ pub struct SynthesizeArgs {
     /// background.
     #[arg(long, requires = "photo", value_enum, default_value_t = crate::video::synthesize::plan::PhotoVideo::Anchored)]
     pub photo_video: crate::video::synthesize::plan::PhotoVideo,
+    /// At what size the photo's maps are made (and a driving video's frame 0's): `run`
+    /// (default), the trained run's size, upsampled; `albedo`, the unwrapped albedo's own, each
+    /// texel refitted under the run-size decomposition's light, camera and exposure (finer; a
+    /// texel's leftover highlight becomes pigment).
+    #[arg(long, value_enum, default_value_t = crate::video::synthesize::plan::MapsAt::Run)]
+    pub maps_at: crate::video::synthesize::plan::MapsAt,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     #[arg(long, default_value_t = 70.0)]

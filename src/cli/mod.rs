@@ -196,6 +196,7 @@ fn synthesize_jobs(a: SynthesizeArgs) -> Result<Vec<Job>> {
         exposure: (a.photo.is_some() || a.video.is_some()).then_some(a.exposure),
         photo_fit: a.photo_fit,
         photo_video: a.photo_video,
+        maps_at: a.maps_at,
         photo: a.photo,
         landmarks: a.landmarks,
         scene: a.scene,

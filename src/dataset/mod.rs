@@ -202,7 +202,7 @@ fn face(plan: &Plan, k: usize, faces: &Faces, opts: &Options) -> Result<Face> {
                 image,
                 landmarks,
                 run,
-                (rounds, Default::default()),
+                (rounds, Default::default(), Default::default()),
                 opts.backend,
             )?;
             Ok(Face {

@@ -694,7 +694,7 @@ pub fn synthesize(
         &frame0,
         &input.landmark_files[0],
         run,
-        (rounds, job.photo_fit),
+        (rounds, job.photo_fit, job.maps_at),
         backend,
     )?;
     super::photo::write(&photo_dir, &start, &frame0, &input.landmark_files[0])?;

@@ -19,6 +19,7 @@ pub mod colour;
 pub mod drive;
 pub mod effects;
 pub mod face;
+pub mod fullres;
 pub mod maps;
 pub mod output;
 pub mod photo;
@@ -81,7 +82,13 @@ fn job_source(
                 .as_ref()
                 .ok_or_else(|| Error::invalid("--landmarks", "the photo's landmarks CSV"))?;
             let rounds = job.exposure.unwrap_or(photo::DEFAULT_EXPOSURE_ROUNDS);
-            let (s, start) = photo::from_photo(p, landmarks, c, (rounds, job.photo_fit), backend)?;
+            let (s, start) = photo::from_photo(
+                p,
+                landmarks,
+                c,
+                (rounds, job.photo_fit, job.maps_at),
+                backend,
+            )?;
             (s, Some(start))
         }
         _ => {

@@ -13,7 +13,7 @@ use crate::photo::regions::{RegionMeans, region_means};
 use crate::photo::unwrap::{UnwrapOptions, Unwrapped};
 use crate::render::pose::Pose;
 use crate::render::sh::Coefficients;
-use crate::video::synthesize::plan::PhotoFit;
+use crate::video::synthesize::plan::{MapsAt, PhotoFit};
 use crate::video::synthesize::sources::Source;
 
 /// Exposure search rounds `synthesize --photo` uses unless told (`decompose --exposure`).
@@ -35,13 +35,13 @@ pub struct PhotoStart {
 }
 
 /// Unwrap `photo` with `landmarks`, decompose it with `run` (`exposure_rounds` of the exposure
-/// search, `fit` as `synthesize --photo-fit` says), and return the video's source and what the
-/// photo fixes.
+/// search, `fit` as `synthesize --photo-fit` says, the maps at `maps_at`), and return the
+/// video's source and what the photo fixes.
 pub fn from_photo(
     photo: &Path,
     landmarks: &Path,
     run: &Path,
-    (exposure_rounds, fit): (usize, PhotoFit),
+    (exposure_rounds, fit, maps_at): (usize, PhotoFit, MapsAt),
     backend: crate::backend::Backend,
 ) -> Result<(Source, PhotoStart)> {
     let options = UnwrapOptions::default();
@@ -90,7 +90,18 @@ pub fn from_photo(
         "fmel_regions": fmel_regions,
         "decomposition": d.params,
     });
-    let source = Source::from_decomposed(&d, describe);
+    let mut source = Source::from_decomposed(&d, describe);
+    if maps_at == MapsAt::Albedo && u.size > d.size {
+        let (fine, stats) = crate::video::synthesize::fullres::refit(
+            &source,
+            (&u.albedo, &u.mask, u.size),
+            g,
+            dec.cfg.scene.spectral.preset,
+        )?;
+        source = fine;
+        source.describe["maps_refit"] = serde_json::to_value(stats)
+            .map_err(|e| crate::error::Error::Internal(format!("refit stats: {e}")))?;
+    }
     Ok((
         source,
         PhotoStart {

@@ -184,6 +184,19 @@ pub enum PhotoVideo {
     Render,
 }
 
+/// At what size a photo's maps are made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum MapsAt {
+    /// The unwrapped albedo's own size: each texel refitted under the run-size decomposition's
+    /// light, camera and exposure (`synthesize::fullres`). Finer, but a texel's leftover
+    /// shading or specular highlight becomes pigment (docs/photos.md).
+    Albedo,
+    /// The trained run's size (64² by default), upsampled where the video needs more.
+    #[default]
+    Run,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Job {
@@ -213,6 +226,9 @@ pub struct Job {
     /// What a photo's video is made of.
     #[serde(default)]
     pub photo_video: PhotoVideo,
+    /// At what size a photo's (or a driving video's frame 0's) maps are made.
+    #[serde(default)]
+    pub maps_at: MapsAt,
     #[serde(default)]
     pub scene: Option<PathBuf>,
     #[serde(default)]
@@ -276,6 +292,7 @@ impl Job {
             exposure: None,
             photo_fit: PhotoFit::default(),
             photo_video: PhotoVideo::default(),
+            maps_at: MapsAt::default(),
             scene: None,
             seed: None,
             fps: default_fps(),
