@@ -74,7 +74,7 @@ fn fit_texel<L: Colour + ?Sized>(lookup: &L, t: [f64; 3], start: (f64, f64)) -> 
 }
 
 /// `coarse` (the run-size decomposition, its light and camera) refitted texel by texel to the
-/// albedo `albedo` (linear RGB, [size²·3]) over `mask` [size²], the albedo divided by `gain`
+/// albedo `albedo` (linear RGB, `[size²·3]`) over `mask` (`[size²]`), the albedo divided by `gain`
 /// (the exposure the decomposition found).
 pub fn refit(
     coarse: &Source,

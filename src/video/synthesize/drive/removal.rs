@@ -71,7 +71,7 @@ const CELL_MIN_SHARE: f64 = 0.5;
 /// The skin's colour per frame: the whole skin's weighted mean linear RGB and each UV cell's.
 pub struct SkinMeans {
     pub whole: Vec<[f64; 3]>,
-    /// [frame][cell]: the cell's mean linear RGB, None where no skin of it is in view.
+    /// `[frame][cell]`: the cell's mean linear RGB, None where no skin of it is in view.
     pub cells: Vec<Vec<Option<[f64; 3]>>>,
 }
 
@@ -81,7 +81,7 @@ pub struct Removal {
     pub hr_bpm: Option<f64>,
     /// Per frame and channel, the factor the whole skin's mean was multiplied by: m̂(t) / m(t).
     pub gain: Vec<[f64; 3]>,
-    /// [frame][cell]: the factor for the skin in that UV cell.
+    /// `[frame][cell]`: the factor for the skin in that UV cell.
     pub cell_gain: Vec<Vec<[f64; 3]>>,
 }
 
