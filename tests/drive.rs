@@ -191,6 +191,66 @@ fn a_driven_video_carries_our_pulse_and_not_its_own() {
         &real.join("landmarks"),
         &["frame 42 differs", "128×128"],
     );
+    // A face that leaves the frame a little after frame 0 (its landmarks up to 16 px past the
+    // left edge) drives; frame 0's face must be whole.
+    let (shifted, lm) = (tmp.path().join("shifted"), tmp.path().join("lm_shifted"));
+    std::fs::create_dir_all(shifted.join("frames")).unwrap();
+    std::fs::create_dir_all(&lm).unwrap();
+    for k in 0..600usize {
+        let name = format!("frame_{k:05}");
+        let dx = if k >= 300 { 16 } else { 0 };
+        let img = image::open(real.join("frames").join(format!("{name}.png")))
+            .unwrap()
+            .to_rgb8();
+        let moved = image::RgbImage::from_fn(128, 128, |x, y| {
+            if x + dx < 128 {
+                *img.get_pixel(x + dx, y)
+            } else {
+                image::Rgb([10, 10, 10])
+            }
+        });
+        moved
+            .save(shifted.join("frames").join(format!("{name}.png")))
+            .unwrap();
+        let text =
+            std::fs::read_to_string(real.join("landmarks").join(format!("{name}.csv"))).unwrap();
+        let mut rows = vec!["index,x,y,z".to_string()];
+        for row in text.lines().skip(1) {
+            let f: Vec<f64> = row.split(',').map(|v| v.parse().unwrap()).collect();
+            rows.push(format!(
+                "{},{:.4},{:.4},{:.4}",
+                f[0],
+                f[1] - dx as f64,
+                f[2],
+                f[3]
+            ));
+        }
+        std::fs::write(lm.join(format!("{name}.csv")), rows.join("\n") + "\n").unwrap();
+    }
+    let shifted_out = tmp.path().join("driven_shifted");
+    let o = drive(&shifted, &lm, &run, &shifted_out);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (hr, r) = pos(&shifted_out, &shifted_out.join("ppg.csv"));
+    assert!(
+        (hr - 96.0).abs() < 2.0 && r.abs() >= 0.8,
+        "a face leaving the frame: {hr} BPM, r {r}"
+    );
+    // A landmark far past the edge is refused, naming the file and the margin.
+    let far = tmp.path().join("lm_far");
+    copy(&lm, &far);
+    let text = std::fs::read_to_string(far.join("frame_00400.csv")).unwrap();
+    let bad_row: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("10,") {
+                "10,-90.0,40.0,0.0".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    std::fs::write(far.join("frame_00400.csv"), bad_row.join("\n") + "\n").unwrap();
+    bad(&shifted, &far, &["frame_00400.csv", "within 25 %"]);
     // A frame whose landmarks the mesh does not fit.
     let lm = tmp.path().join("lm_scrambled");
     copy(&real.join("landmarks"), &lm);

@@ -23,8 +23,26 @@ impl Landmarks {
         Self::parse(&text, path, width, height)
     }
 
+    /// Read `path`, checking each point lies within `margin` × the side of a `width`×`height`
+    /// frame: a video's face may move partly out of the frame (MediaPipe places the landmarks
+    /// it cannot see where the face would be).
+    pub fn load_within(path: &Path, width: u32, height: u32, margin: f64) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse_within(&text, path, (width, height), margin)
+    }
+
     /// Parse the CSV text (`origin` names it in errors).
     pub fn parse(text: &str, origin: &Path, width: u32, height: u32) -> Result<Self> {
+        Self::parse_within(text, origin, (width, height), 0.0)
+    }
+
+    /// [`Landmarks::parse`], each point allowed `margin` × the frame's side outside it.
+    pub fn parse_within(
+        text: &str,
+        origin: &Path,
+        (width, height): (u32, u32),
+        margin: f64,
+    ) -> Result<Self> {
         let file = origin.display().to_string();
         let mut lines = text
             .lines()
@@ -72,12 +90,23 @@ impl Landmarks {
                         )
                     })?;
             }
-            if !(0.0..=width as f64).contains(&p[0]) || !(0.0..=height as f64).contains(&p[1]) {
+            let (mx, my) = (margin * width as f64, margin * height as f64);
+            if !(-mx..=width as f64 + mx).contains(&p[0])
+                || !(-my..=height as f64 + my).contains(&p[1])
+            {
+                let within = if margin > 0.0 {
+                    format!(
+                        " (or within {:.0} % of its side outside it)",
+                        margin * 100.0
+                    )
+                } else {
+                    String::new()
+                };
                 return Err(Error::data(
                     &file,
                     i + 1,
                     format!(
-                        "a point inside the {width}×{height} photo, got ({}, {})",
+                        "a point inside the {width}×{height} photo{within}, got ({}, {})",
                         p[0], p[1]
                     ),
                 ));

@@ -81,13 +81,12 @@ impl Camera {
     }
 
     /// The mesh's vertices at `pose` as `scripts/landmarks.py` writes a face's 468 landmarks: a
-    /// CSV `index,x,y,z`, x and y in the `side`-pixel frame (clamped into it), z the depth in
-    /// pixels at the vertex's own scale (smaller is nearer, the head's centre near 0).
+    /// CSV `index,x,y,z`, x and y in the `side`-pixel frame (where they are, in it or not), z the
+    /// depth in pixels at the vertex's own scale (smaller is nearer, the head's centre near 0).
     pub fn landmarks_csv(&self, mesh: &Mesh, pose: &Pose, side: usize) -> String {
         let r = pose.rotation();
         let mut csv = String::with_capacity(mesh.positions.len() * 32 + 16);
         csv.push_str("index,x,y,z\n");
-        let edge = side as f64;
         for (i, &p) in mesh.positions.iter().enumerate() {
             let q = pose.apply(&r, p);
             let s = self.project(q, side);
@@ -96,12 +95,7 @@ impl Camera {
                 Camera::Perspective { focal_px, .. } => focal_px / s.depth.max(1e-9),
             };
             let z = -(q[2] - pose.t_cm[2]) * px_per_cm;
-            csv.push_str(&format!(
-                "{i},{:.4},{:.4},{:.4}\n",
-                s.x.clamp(0.0, edge),
-                s.y.clamp(0.0, edge),
-                z
-            ));
+            csv.push_str(&format!("{i},{:.4},{:.4},{:.4}\n", s.x, s.y, z));
         }
         csv
     }

@@ -9,6 +9,9 @@ use crate::video::ppg::PpgSource;
 use crate::video::synthesize::plan::Job;
 use crate::video::trace::Frames;
 
+/// How far past the frame's edge a landmark after frame 0 may lie, as a share of its side.
+pub const OUTSIDE_MARGIN: f64 = 0.25;
+
 /// One landmarks CSV per frame of a `frames`-frame video in `dir`, in name order
 /// (`frame_NNNNN.csv` as `scripts/landmarks.py --video` names them); a folder with another
 /// count is an error naming the first missing frame.
@@ -152,9 +155,14 @@ pub fn read_input(job: &Job, video: &Path, lm_dir: &Path) -> Result<Input> {
         return Err(Error::input(video, "a video of at least 2 frames"));
     }
     let files = landmark_files(lm_dir, t)?;
+    // Frame 0 is unwrapped, so its face must be whole; later faces may leave the frame a little.
     let landmarks = files
         .iter()
-        .map(|f| Landmarks::load(f, width as u32, height as u32))
+        .enumerate()
+        .map(|(k, f)| {
+            let margin = if k == 0 { 0.0 } else { OUTSIDE_MARGIN };
+            Landmarks::load_within(f, width as u32, height as u32, margin)
+        })
         .collect::<Result<Vec<_>>>()?;
     let ppg = PpgSource::parse(&job.ppg, job.ppg_rate)?;
     Ok(Input {
