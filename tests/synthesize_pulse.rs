@@ -509,6 +509,12 @@ fn a_face_rendered_on_the_mesh_moves_keeps_its_pulse_and_writes_masks_and_poses(
         );
     }
     assert_eq!(std::fs::read_dir(a.join("masks")).unwrap().count(), 600);
+    // The PPG's own HR is recorded, as `dataset` records a video's (what `rppg evaluate` scores
+    // against as the truth).
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("meta.json")).unwrap()).unwrap();
+    let hr = meta["ppg_mean_hr_bpm"].as_f64().unwrap();
+    assert!((hr - 75.0).abs() < 2.0, "{hr}");
     // The head moves: poses change, and the masks of the first and a late frame differ.
     let poses = std::fs::read_to_string(a.join("poses.csv")).unwrap();
     let last: Vec<f64> = poses

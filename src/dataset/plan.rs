@@ -344,10 +344,8 @@ impl Plan {
                 seed: rng.random(),
             };
             let p = ppg_at_rate(&v.ppg, &recs, c.fps, frames)?;
-            v.mean_hr_bpm = crate::video::pulse::bandpass(&p, c.fps)
-                .ok()
-                .and_then(|b| crate::video::pulse::heart_rate(&b, c.fps))
-                .unwrap_or(f64::NAN);
+            v.mean_hr_bpm =
+                crate::video::synthesize::plan::ppg_mean_hr_bpm(&p, c.fps).unwrap_or(f64::NAN);
             videos.push(v);
         }
         Ok(Self {

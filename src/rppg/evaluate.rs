@@ -231,11 +231,13 @@ pub fn evaluate(
     })
 }
 
-/// A video's true mean HR from its `meta.json` (`dataset.draw.mean_hr_bpm`), if finite.
+/// A video's true mean HR from its `meta.json` (`dataset.draw.mean_hr_bpm`, else a
+/// `synthesize` video's `ppg_mean_hr_bpm`), if finite.
 fn true_hr(dir: &Path) -> Option<f64> {
     let text = std::fs::read_to_string(dir.join("meta.json")).ok()?;
     let meta: serde_json::Value = serde_json::from_str(&text).ok()?;
     meta.pointer("/dataset/draw/mean_hr_bpm")
+        .or_else(|| meta.get("ppg_mean_hr_bpm"))
         .and_then(|v| v.as_f64())
         .filter(|v| v.is_finite() && *v > 0.0)
 }

@@ -345,6 +345,7 @@ pub fn render(
             "source": source.describe,
             "skin_type_edit": prep.retoned,
             "ppg": prep.ppg_describe,
+            "ppg_mean_hr_bpm": plan::ppg_mean_hr_bpm(p, job.fps),
             "frames": frames, "fps": job.fps, "size": n,
             "modulation": job.modulation.resolve(scene.spectral.preset), "preset": scene.spectral.preset,
             "blood_scale": { "min": scale.iter().copied().fold(f64::MAX, f64::min), "max": scale.iter().copied().fold(f64::MIN, f64::max),

@@ -455,3 +455,11 @@ mod tests {
         }
     }
 }
+
+/// The PPG's HR over the whole clip, BPM, as `dataset` records a video's true mean HR (the
+/// band-passed PPG's periodogram peak); None where it has none.
+pub fn ppg_mean_hr_bpm(ppg: &[f64], fps: f64) -> Option<f64> {
+    crate::video::pulse::bandpass(ppg, fps)
+        .ok()
+        .and_then(|b| crate::video::pulse::heart_rate(&b, fps))
+}

@@ -396,6 +396,7 @@ pub fn synthesize(
         },
         "source": source.describe,
         "ppg": input.ppg_describe,
+        "ppg_mean_hr_bpm": crate::video::synthesize::plan::ppg_mean_hr_bpm(&input.ppg, job.fps),
         "frames": t, "fps": job.fps, "width": w, "height": h,
         "modulation": opts.modulation, "preset": preset,
         "table_size": table.size,
