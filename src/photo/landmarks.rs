@@ -17,6 +17,18 @@ pub struct Landmarks {
 }
 
 impl Landmarks {
+    /// The points as the rasteriser takes vertices: x, y in pixels, depth the landmarks' z.
+    pub fn projected(&self) -> Vec<crate::render::raster::Projected> {
+        self.points
+            .iter()
+            .map(|p| crate::render::raster::Projected {
+                x: p[0],
+                y: p[1],
+                depth: p[2],
+            })
+            .collect()
+    }
+
     /// Read `path`, checking each point lies inside a `width`×`height` photo.
     pub fn load(path: &Path, width: u32, height: u32) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;

@@ -25,7 +25,7 @@ use crate::photo::landmarks::Landmarks;
 use crate::photo::pigment::{brightness, constrained_minimum, pigment_matrix};
 use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
 use crate::render::pose::{Mat3, rotate};
-use crate::render::raster::{Fragments, NONE, Projected, rasterize, rasterize_uv};
+use crate::render::raster::{Fragments, NONE, rasterize, rasterize_uv};
 use crate::render::sh::{Coefficients, basis, deca_constants};
 
 /// A photo in linear RGB, row-major, [height·width·3].
@@ -508,16 +508,7 @@ pub fn texel_normal(mesh: &Mesh, frags: &Fragments, k: usize, rotation: &Mat3) -
 /// The landmark mesh rasterised at the photo's resolution (depth: the landmarks' z).
 fn photo_zbuffer(photo: &Photo, landmarks: &Landmarks, mesh: &Mesh) -> Fragments {
     let side = photo.width.max(photo.height);
-    let verts: Vec<Projected> = landmarks
-        .points
-        .iter()
-        .map(|p| Projected {
-            x: p[0],
-            y: p[1],
-            depth: p[2],
-        })
-        .collect();
-    rasterize(&verts, &mesh.tris, side, false)
+    rasterize(&landmarks.projected(), &mesh.tris, side, false)
 }
 
 /// Whether the photo shows point `p` (x, y, depth) of triangle `t`: the photo's nearest surface

@@ -124,25 +124,7 @@ fn retone_field<L: Colour + ?Sized>(video: &Source, photo: &Source, lookup: &L) 
 
 /// `field` (n² texels, centres at (i + 0.5) / n) at (u, v), bilinearly.
 fn field_at(field: &[[f64; 3]], n: usize, u: f64, v: f64) -> [f64; 3] {
-    let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
-    let (x0, y0) = (x.floor(), y.floor());
-    let (tx, ty) = (x - x0, y - y0);
-    let at = |xi: f64, yi: f64| {
-        let (xi, yi) = (
-            xi.clamp(0.0, (n - 1) as f64) as usize,
-            yi.clamp(0.0, (n - 1) as f64) as usize,
-        );
-        field[yi * n + xi]
-    };
-    let (a, b, c, d) = (
-        at(x0, y0),
-        at(x0 + 1.0, y0),
-        at(x0, y0 + 1.0),
-        at(x0 + 1.0, y0 + 1.0),
-    );
-    std::array::from_fn(|k| {
-        (1.0 - ty) * ((1.0 - tx) * a[k] + tx * b[k]) + ty * ((1.0 - tx) * c[k] + tx * d[k])
-    })
+    bilinear_uv(n, u, v, |k| field[k])
 }
 
 /// The photo box-filtered to `side`² (each output pixel the mean of the photo pixels it
@@ -182,21 +164,40 @@ fn resample(photo: &Photo, side: usize) -> Photo {
 /// The share of skin around (u, v): the maps' mask sampled bilinearly (texel centres at
 /// (i + 0.5) / n), smoothed to 0 at half coverage and 1 at full.
 pub(crate) fn coverage(source: &Source, u: f64, v: f64) -> f64 {
-    let n = source.size;
+    let c = bilinear_uv(source.size, u, v, |k| {
+        [if source.mask[k] { 1.0 } else { 0.0 }]
+    })[0];
+    let t = ((c - 0.5) * 2.0).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// A texel map of `n`² values (`at(index)`, texel centres at (i + 0.5) / n) at (u, v),
+/// bilinearly, the edge texels held beyond the edge.
+fn bilinear_uv<const K: usize>(
+    n: usize,
+    u: f64,
+    v: f64,
+    at: impl Fn(usize) -> [f64; K],
+) -> [f64; K] {
     let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
     let (x0, y0) = (x.floor(), y.floor());
     let (tx, ty) = (x - x0, y - y0);
-    let at = |xi: f64, yi: f64| {
+    let tap = |xi: f64, yi: f64| {
         let (xi, yi) = (
             xi.clamp(0.0, (n - 1) as f64) as usize,
             yi.clamp(0.0, (n - 1) as f64) as usize,
         );
-        if source.mask[yi * n + xi] { 1.0 } else { 0.0 }
+        at(yi * n + xi)
     };
-    let c = (1.0 - ty) * ((1.0 - tx) * at(x0, y0) + tx * at(x0 + 1.0, y0))
-        + ty * ((1.0 - tx) * at(x0, y0 + 1.0) + tx * at(x0 + 1.0, y0 + 1.0));
-    let t = ((c - 0.5) * 2.0).clamp(0.0, 1.0);
-    t * t * (3.0 - 2.0 * t)
+    let (a, b, c, d) = (
+        tap(x0, y0),
+        tap(x0 + 1.0, y0),
+        tap(x0, y0 + 1.0),
+        tap(x0 + 1.0, y0 + 1.0),
+    );
+    std::array::from_fn(|k| {
+        (1.0 - ty) * ((1.0 - tx) * a[k] + tx * b[k]) + ty * ((1.0 - tx) * c[k] + tx * d[k])
+    })
 }
 
 /// An anchored video's frames are the photo's, and square: a photo that is not is an error

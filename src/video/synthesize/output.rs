@@ -67,7 +67,7 @@ pub fn to_rgb8(frame: &[f32]) -> Vec<u8> {
 type ThreadKept = (Vec<(usize, Vec<f32>, Vec<u8>)>, Option<Vec<bool>>);
 
 /// Pixels in `m` and in `acc` (all of `m` when there is no `acc` yet).
-fn and_masks(acc: Option<Vec<bool>>, m: Vec<bool>) -> Vec<bool> {
+pub(crate) fn and_masks(acc: Option<Vec<bool>>, m: Vec<bool>) -> Vec<bool> {
     match acc {
         None => m,
         Some(a) => a.iter().zip(&m).map(|(x, y)| *x && *y).collect(),
@@ -118,7 +118,7 @@ pub fn write_frames<L: crate::video::synthesize::colour::Colour + ?Sized>(
                         if let Some(m) = mask {
                             if png {
                                 let path = masks.join(format!("mask_{k:05}.png"));
-                                std::fs::write(&path, mask_png(&m, n)?)
+                                std::fs::write(&path, mask_png(&m, n, n)?)
                                     .map_err(|e| Error::io(&path, e))?;
                             }
                             every = Some(and_masks(every, m));
@@ -198,10 +198,11 @@ pub fn write_ppg_csv(root: &Path, fps: f64, ppg: &[f64], scale: &[f64]) -> Resul
 }
 
 /// A mask as PNG bytes (255 inside).
-fn mask_png(mask: &[bool], n: usize) -> Result<Vec<u8>> {
+/// A mask as a grey PNG, `width`×`height`, 255 where it holds.
+pub(crate) fn mask_png(mask: &[bool], width: usize, height: usize) -> Result<Vec<u8>> {
     let mask_img = image::GrayImage::from_raw(
-        n as u32,
-        n as u32,
+        width as u32,
+        height as u32,
         mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
     )
     .ok_or_else(|| Error::Internal("mask buffer".into()))?;
@@ -210,5 +211,5 @@ fn mask_png(mask: &[bool], n: usize) -> Result<Vec<u8>> {
 
 /// `mask.png`: the skin pixels a pulse tool should average over.
 pub fn write_mask(root: &Path, mask: &[bool], n: usize) -> Result<()> {
-    write_atomic(&root.join("mask.png"), &mask_png(mask, n)?)
+    write_atomic(&root.join("mask.png"), &mask_png(mask, n, n)?)
 }

@@ -32,9 +32,9 @@ use crate::photo::landmarks::Landmarks;
 use crate::physics::image::{linear_to_srgb, srgb_to_linear};
 use crate::render::mesh::{Mesh, in_canonical_opening, normalize};
 use crate::render::pose::rotate;
-use crate::render::raster::{Fragments, NONE, Projected, rasterize_into};
+use crate::render::raster::{Fragments, NONE, rasterize_into};
 use crate::video::synthesize::colour::{Colour, RgbTable, Spectral, map_ranges};
-use crate::video::synthesize::output::{Report, write_ppg_csv};
+use crate::video::synthesize::output::{Report, and_masks, mask_png, write_ppg_csv};
 use crate::video::synthesize::plan::{Job, blood_scale};
 use crate::video::synthesize::sources::Source;
 use rand::{Rng, SeedableRng};
@@ -82,16 +82,7 @@ impl Geometry<'_> {
     fn skin(&self, (lm, origin): (&Landmarks, &Path), frag: &mut Fragments) -> Result<Skin> {
         let (w, h) = (self.width, self.height);
         let side = w.max(h);
-        let verts: Vec<Projected> = lm
-            .points
-            .iter()
-            .map(|p| Projected {
-                x: p[0],
-                y: p[1],
-                depth: p[2],
-            })
-            .collect();
-        rasterize_into(frag, &verts, &self.mesh.tris, side, false);
+        rasterize_into(frag, &lm.projected(), &self.mesh.tris, side, false);
         let fit = crate::photo::fit::fit(&self.mesh.positions, &lm.points, w as f64, h as f64)
             .map_err(|e| match e {
                 Error::Invalid { expected, .. } => Error::input(origin, expected),
@@ -145,16 +136,6 @@ impl Geometry<'_> {
 fn png(w: usize, h: usize, rgb: Vec<u8>) -> Result<Vec<u8>> {
     let img = image::RgbImage::from_raw(w as u32, h as u32, rgb)
         .ok_or_else(|| Error::Internal("frame buffer".into()))?;
-    crate::io::png_bytes(img.into())
-}
-
-fn mask_png(w: usize, h: usize, mask: &[bool]) -> Result<Vec<u8>> {
-    let img = image::GrayImage::from_raw(
-        w as u32,
-        h as u32,
-        mask.iter().map(|&m| if m { 255 } else { 0 }).collect(),
-    )
-    .ok_or_else(|| Error::Internal("mask buffer".into()))?;
     crate::io::png_bytes(img.into())
 }
 
@@ -290,7 +271,7 @@ pub fn drive_frames(
         (&frames_dir, &masks_dir),
         bar,
     )?;
-    write_atomic(&root.join("mask.png"), &mask_png(w, h, &every)?)?;
+    write_atomic(&root.join("mask.png"), &mask_png(&every, w, h)?)?;
     write_ppg_csv(root, opts.fps, &input.ppg, &scale)?;
     let mut own = String::from("frame,time_s,gain_r,gain_g,gain_b,skin_r,skin_g,skin_b\n");
     for (k, (g, m)) in removed.gain.iter().zip(&means.whole).enumerate() {
@@ -455,12 +436,9 @@ fn write_driven(
                         std::fs::write(&path, png(geo.width, geo.height, rgb)?)
                             .map_err(|e| Error::io(&path, e))?;
                         let path = masks_dir.join(format!("mask_{k:05}.png"));
-                        std::fs::write(&path, mask_png(geo.width, geo.height, &mask)?)
+                        std::fs::write(&path, mask_png(&mask, geo.width, geo.height)?)
                             .map_err(|e| Error::io(&path, e))?;
-                        every = Some(match every {
-                            None => mask,
-                            Some(a) => a.iter().zip(&mask).map(|(x, y)| *x && *y).collect(),
-                        });
+                        every = Some(and_masks(every, mask));
                         bar.inc(1);
                     }
                     Ok(every)
@@ -478,10 +456,7 @@ fn write_driven(
     let mut every: Option<Vec<bool>> = None;
     for p in parts {
         if let Some(m) = p? {
-            every = Some(match every {
-                None => m,
-                Some(a) => a.iter().zip(&m).map(|(x, y)| *x && *y).collect(),
-            });
+            every = Some(and_masks(every, m));
         }
     }
     Ok(every.unwrap_or_else(|| vec![false; geo.width * geo.height]))
