@@ -125,7 +125,7 @@ fn time_op(op: Op, net: &PhysNet, device: &Device) -> (f64, f64) {
     let run: Box<dyn Fn() -> Tensor<1>> = match op {
         Op::Conv155(i, o, ..) => {
             let m = conv(i, o, [1, 5, 5], (0, 2, 2));
-            Box::new(move || m.forward(x.clone()).sum())
+            Box::new(move || crate::rppg::model::conv3d(&m, x.clone()).sum())
         }
         Op::Conv333(i, o, ..) => {
             let m = conv(i, o, [3, 3, 3], (1, 1, 1));

@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv3d, Conv3dConfig, ConvTranspose3d, ConvTranspose3dConfi
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig3d};
 use burn::tensor::activation::elu;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{DType, Device, Tensor};
 
 use crate::error::{Error, Result};
 
@@ -37,19 +37,44 @@ impl ConvBn {
     }
 }
 
-/// A Conv3d with a 3×3×3 kernel, stride 1 and padding 1, as three 3×3 convolutions of frames,
-/// one per temporal tap, summed: `out[t] = b + Σ_dt W[·, ·, dt] ⋆ x[t + dt − 1]` (zero frames
-/// outside the clip). The frames go to the encoder's 2D kernel (`learn::kernels`), which is
-/// faster here than burn's 3D convolution; other convolutions take burn's.
+/// A Conv3d, through our kernels (`learn::kernels`) on flex where it has stride 1, no dilation
+/// and one group: a 3×3×3 kernel with padding 1 on the fused 3D kernel on CPUs that have it
+/// (x86-64 with AVX-512 or AVX2 + FMA), else as three 2D convolutions (`conv3d_taps`); a
+/// 1×k×k kernel (k odd) with padding (0, k/2, k/2), PhysNet's first layer, frame by frame
+/// (`kernels::frames`). All are faster here than burn's 3D convolution, which every other
+/// convolution takes.
 pub fn conv3d(conv: &Conv3d, x: Tensor<5>) -> Tensor<5> {
-    let k333 = conv.kernel_size == [3, 3, 3]
-        && conv.stride == [1, 1, 1]
-        && conv.dilation == [1, 1, 1]
-        && conv.groups == 1
-        && matches!(conv.padding, PaddingConfig3d::Explicit(1, 1, 1));
-    if !(k333 && crate::learn::kernels::on_flex(&x.device())) {
+    let plain = conv.stride == [1, 1, 1] && conv.dilation == [1, 1, 1] && conv.groups == 1;
+    let [kt, kh, kw] = conv.kernel_size;
+    let k333 =
+        conv.kernel_size == [3, 3, 3] && matches!(conv.padding, PaddingConfig3d::Explicit(1, 1, 1));
+    let r = kh / 2;
+    let k1kk = kt == 1
+        && kh == kw
+        && kh % 2 == 1
+        && matches!(conv.padding, PaddingConfig3d::Explicit(0, a, b) if a == r && b == r);
+    if !(plain
+        && (k333 || k1kk)
+        && x.dtype() == DType::F32
+        && crate::learn::kernels::on_flex(&x.device()))
+    {
         return conv.forward(x);
     }
+    if k333 && !crate::learn::kernels::conv3d_available() {
+        return conv3d_taps(conv, x);
+    }
+    let weight = conv.weight.val();
+    let bias = match &conv.bias {
+        Some(bias) => bias.val(),
+        None => Tensor::zeros([weight.dims()[0]], &x.device()),
+    };
+    crate::learn::kernels::conv3d_on_kernels(x, weight, bias)
+}
+
+/// A 3×3×3 Conv3d (stride 1, padding 1) as three 3×3 convolutions of frames, one per temporal
+/// tap, summed: `out[t] = b + Σ_dt W[·, ·, dt] ⋆ x[t + dt − 1]` (zero frames outside the clip),
+/// on the encoder's 2D kernel.
+pub fn conv3d_taps(conv: &Conv3d, x: Tensor<5>) -> Tensor<5> {
     let [b, c, t, h, w] = x.dims();
     let weight = conv.weight.val();
     let o = weight.dims()[0];
@@ -90,8 +115,12 @@ pub fn bn_relu_3d(bn: &BatchNorm, y: Tensor<5>) -> Tensor<5> {
     crate::learn::kernels::bn_relu(bn, y.reshape([b, c, t * h, w])).reshape([b, c, t, h, w])
 }
 
-/// MaxPool3d((1, 2, 2)) through a 2×2 `pool`: a max over each frame's 2×2 blocks.
+/// MaxPool3d((1, 2, 2)): our kernel on flex (`learn::kernels::max_pool3d`), elsewhere a 2×2
+/// `pool` over each frame's 2×2 blocks.
 pub fn pool_frames(pool: &MaxPool2d, x: Tensor<5>) -> Tensor<5> {
+    if x.dtype() == DType::F32 && crate::learn::kernels::on_flex(&x.device()) {
+        return crate::learn::kernels::max_pool3d(x, 1);
+    }
     let [b, c, t, h, w] = x.dims();
     pool.forward(x.reshape([b, c * t, h, w]))
         .reshape([b, c, t, h / 2, w / 2])
@@ -182,10 +211,13 @@ impl PhysNet {
         pool_frames(&self.pool, x)
     }
 
-    /// MaxPool3d((2, 2, 2), stride 2): the spatial max, then the max of frame pairs.
-    /// Max pool (2, 2, 2).
+    /// MaxPool3d((2, 2, 2), stride 2): our kernel on flex, elsewhere the spatial max, then the
+    /// max of frame pairs.
     pub fn pool_spatiotemporal(&self, x: Tensor<5>) -> Tensor<5> {
-        let y = self.pool_spatial(x);
+        if x.dtype() == DType::F32 && crate::learn::kernels::on_flex(&x.device()) {
+            return crate::learn::kernels::max_pool3d(x, 2);
+        }
+        let y = pool_frames(&self.pool, x);
         let [b, c, t, h, w] = y.dims();
         // Pairs of frames as a (2, 1) max pool over a (T, H·W) image: burn's pool keeps its
         // indices for the backward pass, where a max over a split axis is 10× slower.
@@ -236,15 +268,17 @@ mod tests {
         }
     }
 
-    /// The model's 3×3×3 convolution (three 2D taps on our kernel), its BatchNorm3d + ReLU (the
-    /// 2D kernel) and its temporal pool equal burn's own 3D operations, values and gradients
-    /// (input, weight, bias, BatchNorm's γ and β), in training on flex.
+    /// The model's 3×3×3 convolution (the fused kernel, and three 2D taps), its 1×5×5 one
+    /// (frame by frame), its BatchNorm3d + ReLU (the 2D kernel) and its temporal pool equal
+    /// burn's own 3D operations, values and gradients (input, weight, bias, BatchNorm's γ and
+    /// β), in training on flex.
     #[test]
     fn the_fast_paths_equal_burns_3d_operations_and_gradients() {
         use burn::tensor::{Distribution, Gradients};
         let device = Device::flex().autodiff();
         device.seed(4);
         let block = ConvBn::new(&device, [5, 6], [3, 3, 3], (1, 1, 1));
+        let first = ConvBn::new(&device, [5, 6], [1, 5, 5], (0, 2, 2));
         let uniform = Distribution::Uniform(-1.0, 1.0);
         let x = Tensor::<5>::random([2, 5, 8, 9, 7], uniform, &device).require_grad();
         let target = Tensor::<5>::random([2, 6, 8, 9, 7], uniform, &device);
@@ -263,30 +297,29 @@ mod tests {
         };
         let v5 = |t: Tensor<5>| crate::decoder::to_vec(t);
         let g1d = |t: Tensor<1>, g: &Gradients| crate::decoder::to_vec(t.grad(g).unwrap());
-        // The convolution alone (under BatchNorm its bias has no gradient to compare).
-        let (ours, burns) = (
-            conv3d(&block.conv, x.clone()),
-            block.conv.forward(x.clone()),
-        );
-        close(v5(ours.clone()), v5(burns.clone()), "conv3d");
-        let (g1, g2) = (loss(ours).backward(), loss(burns).backward());
-        close(
-            v5(x.grad(&g1).unwrap()),
-            v5(x.grad(&g2).unwrap()),
-            "conv3d input gradient",
-        );
-        let w = block.conv.weight.val();
-        close(
-            v5(w.grad(&g1).unwrap()),
-            v5(w.grad(&g2).unwrap()),
-            "conv3d weight gradient",
-        );
-        let bias = block.conv.bias.as_ref().unwrap().val();
-        close(
-            g1d(bias.clone(), &g1),
-            g1d(bias, &g2),
-            "conv3d bias gradient",
-        );
+        // The convolution alone (under BatchNorm its bias has no gradient to compare), on the
+        // fused kernel and as three 2D taps, and the 1×5×5 one frame by frame.
+        for (path, conv, ours) in [
+            ("conv3d", &block.conv, conv3d(&block.conv, x.clone())),
+            (
+                "conv3d as taps",
+                &block.conv,
+                conv3d_taps(&block.conv, x.clone()),
+            ),
+            ("conv3d 1×5×5", &first.conv, conv3d(&first.conv, x.clone())),
+        ] {
+            let burns = conv.forward(x.clone());
+            close(v5(ours.clone()), v5(burns.clone()), path);
+            let (g1, g2) = (loss(ours).backward(), loss(burns).backward());
+            let grad = |t: Tensor<5>| (v5(t.grad(&g1).unwrap()), v5(t.grad(&g2).unwrap()));
+            let (a, b) = grad(x.clone());
+            close(a, b, &format!("{path}: input gradient"));
+            let (a, b) = grad(conv.weight.val());
+            close(a, b, &format!("{path}: weight gradient"));
+            let bias = conv.bias.as_ref().unwrap().val();
+            let name = format!("{path}: bias gradient");
+            close(g1d(bias.clone(), &g1), g1d(bias, &g2), &name);
+        }
         // The block: convolution, BatchNorm3d in training, ReLU.
         let ours = loss(block.forward(x.clone()));
         let burns = loss(relu(block.bn.forward(block.conv.forward(x.clone()))));

@@ -11,15 +11,16 @@
 //! order. Every output is summed in a fixed order, so results do not depend on the thread count.
 
 use std::arch::x86_64::*;
+use std::ops::Range;
 
 use rayon::prelude::*;
 
 use super::conv::Dims;
 
 /// Output channels per register block.
-const OB: usize = 8;
+pub(super) const OB: usize = 8;
 /// Positions per tile: two 16-lane vectors.
-const T: usize = 32;
+pub(super) const T: usize = 32;
 
 /// Whether this CPU runs the direct kernels.
 pub fn available() -> bool {
@@ -34,15 +35,43 @@ fn avx2() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
-/// `block` on whichever instruction set this CPU has.
+/// `block` on whichever instruction set this CPU has, for the output positions `tiles` (a
+/// range of whole tiles: multiples of `T`, the end at most `g.len`).
 ///
 /// # Safety
 /// `available()`; sizes as `block` needs.
-unsafe fn block_any(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+pub(super) unsafe fn block_any(
+    xpad: &[f32],
+    c_in: usize,
+    g: &Geo,
+    w: &[f32],
+    out: &mut [f32],
+    tiles: Range<usize>,
+) {
+    debug_assert!(tiles.start.is_multiple_of(T) && tiles.end.is_multiple_of(T));
+    debug_assert!(tiles.end <= g.len);
     if avx512() {
-        unsafe { block(xpad, c_in, g, w, out) }
+        unsafe { block(xpad, c_in, g, w, out, tiles) }
     } else {
-        unsafe { block_avx2(xpad, c_in, g, w, out) }
+        unsafe { block_avx2(xpad, c_in, g, w, out, tiles) }
+    }
+}
+
+/// `weight_block` on whichever instruction set this CPU has.
+///
+/// # Safety
+/// `available()`; sizes as `weight_block` needs.
+pub(super) unsafe fn weight_block_any(
+    dyp: &[f32],
+    xpad: &[f32],
+    c_in: usize,
+    g: &Geo,
+    dw: &mut [f32],
+) {
+    if avx512() {
+        unsafe { weight_block(dyp, xpad, c_in, g, dw) }
+    } else {
+        unsafe { weight_block_avx2(dyp, xpad, c_in, g, dw) }
     }
 }
 
@@ -52,13 +81,20 @@ unsafe fn block_any(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f3
 /// # Safety
 /// AVX2 and FMA must be available; sizes as `block` needs.
 #[target_feature(enable = "avx2,fma")]
-unsafe fn block_avx2(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+unsafe fn block_avx2(
+    xpad: &[f32],
+    c_in: usize,
+    g: &Geo,
+    w: &[f32],
+    out: &mut [f32],
+    tiles: Range<usize>,
+) {
     const H: usize = OB / 2;
     debug_assert!(xpad.len() >= c_in * g.stride && w.len() >= c_in * 9 * OB);
     debug_assert!(out.len() >= OB * g.len);
     let (xp, wp, op) = (xpad.as_ptr(), w.as_ptr(), out.as_mut_ptr());
-    let mut t = 0;
-    while t < g.len {
+    let mut t = tiles.start;
+    while t < tiles.end {
         for half in 0..2 {
             let mut acc = [_mm256_setzero_ps(); 2 * H];
             for c in 0..c_in {
@@ -93,21 +129,21 @@ unsafe fn block_avx2(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f
 
 /// The padded geometry of one image.
 #[derive(Clone, Copy)]
-struct Geo {
-    h: usize,
-    w: usize,
+pub(super) struct Geo {
+    pub(super) h: usize,
+    pub(super) w: usize,
     /// Padded row width, w + 2.
-    wp: usize,
+    pub(super) wp: usize,
     /// Output positions computed per plane: h·wp rounded up to whole tiles.
-    len: usize,
+    pub(super) len: usize,
     /// Length of one padded input plane: every tap of every tile reads inside it.
-    stride: usize,
+    pub(super) stride: usize,
     /// Flat offset of each tap (ky, kx).
     off: [usize; 9],
 }
 
 impl Geo {
-    fn new(h: usize, w: usize) -> Self {
+    pub(super) fn new(h: usize, w: usize) -> Self {
         let wp = w + 2;
         let len = (h * wp).div_ceil(T) * T;
         let off = std::array::from_fn(|tap| (tap / 3) * wp + tap % 3);
@@ -123,7 +159,7 @@ impl Geo {
 }
 
 /// `planes` (c × h·w) into `out` (c × stride), each framed by zeros.
-fn pad(planes: &[f32], c: usize, g: &Geo, out: &mut [f32]) {
+pub(super) fn pad(planes: &[f32], c: usize, g: &Geo, out: &mut [f32]) {
     out.fill(0.0);
     for ch in 0..c {
         let src = &planes[ch * g.h * g.w..(ch + 1) * g.h * g.w];
@@ -136,7 +172,11 @@ fn pad(planes: &[f32], c: usize, g: &Geo, out: &mut [f32]) {
 }
 
 /// Weights as `[block][c_in][tap][OB]`, zero for output channels past `n_out`.
-fn pack(n_out: usize, n_in: usize, get: impl Fn(usize, usize, usize) -> f32) -> Vec<f32> {
+pub(super) fn pack(
+    n_out: usize,
+    n_in: usize,
+    get: impl Fn(usize, usize, usize) -> f32,
+) -> Vec<f32> {
     let blocks = n_out.div_ceil(OB);
     let mut packed = vec![0.0f32; blocks * n_in * 9 * OB];
     for o in 0..n_out {
@@ -156,12 +196,19 @@ fn pack(n_out: usize, n_in: usize, get: impl Fn(usize, usize, usize) -> f32) -> 
 /// AVX-512F must be available; `xpad` holds `c_in · stride` values, `w` `c_in · 9 · OB`, `out`
 /// `OB · len`.
 #[target_feature(enable = "avx512f")]
-unsafe fn block(xpad: &[f32], c_in: usize, g: &Geo, w: &[f32], out: &mut [f32]) {
+unsafe fn block(
+    xpad: &[f32],
+    c_in: usize,
+    g: &Geo,
+    w: &[f32],
+    out: &mut [f32],
+    tiles: Range<usize>,
+) {
     debug_assert!(xpad.len() >= c_in * g.stride && w.len() >= c_in * 9 * OB);
     debug_assert!(out.len() >= OB * g.len);
     let (xp, wp, op) = (xpad.as_ptr(), w.as_ptr(), out.as_mut_ptr());
-    let mut t = 0;
-    while t < g.len {
+    let mut t = tiles.start;
+    while t < tiles.end {
         let mut acc = [_mm512_setzero_ps(); 2 * OB];
         for c in 0..c_in {
             // SAFETY (all loads below): p + off ≤ len - 1 + 2·wp + 2 < stride, per plane.
@@ -217,7 +264,7 @@ fn correlate(
                     let mut out = vec![0.0f32; OB * g.len];
                     let wb = &w[ob * n_in * 9 * OB..(ob + 1) * n_in * 9 * OB];
                     // SAFETY: `available()` was checked by the caller; sizes as `block` needs.
-                    unsafe { block_any(xb, n_in, &g, wb, &mut out) };
+                    unsafe { block_any(xb, n_in, &g, wb, &mut out, 0..g.len) };
                     for (o, plane) in yblock.chunks_mut(hw).enumerate() {
                         let b = bias.map_or(0.0, |b| b[ob * OB + o]);
                         let src = &out[o * g.len..];
@@ -350,13 +397,7 @@ pub fn weight_grad(d: &Dims, x: &[f32], dy: &[f32], chunk: usize) -> Vec<f32> {
                 for (b, dwb) in dw.chunks_mut(per_block).enumerate() {
                     let rows = &dyp[b * OB * g.len..(b + 1) * OB * g.len];
                     // SAFETY: `available()` was checked by the caller; sizes as required.
-                    unsafe {
-                        if avx512() {
-                            weight_block(rows, &xpad, d.c_in, &g, dwb)
-                        } else {
-                            weight_block_avx2(rows, &xpad, d.c_in, &g, dwb)
-                        }
-                    };
+                    unsafe { weight_block_any(rows, &xpad, d.c_in, &g, dwb) };
                 }
             }
             dw
@@ -394,8 +435,8 @@ mod tests {
         let (mut a, mut b) = (vec![0.0; OB * g.len], vec![0.0; OB * g.len]);
         // SAFETY: both instruction sets checked above; sizes as the kernels need.
         unsafe {
-            block(&xpad, c_in, &g, &w, &mut a);
-            block_avx2(&xpad, c_in, &g, &w, &mut b);
+            block(&xpad, c_in, &g, &w, &mut a, 0..g.len);
+            block_avx2(&xpad, c_in, &g, &w, &mut b, 0..g.len);
         }
         assert_eq!(a, b, "forward blocks differ");
         let dyp = v(OB * g.len, 3);

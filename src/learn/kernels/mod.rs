@@ -8,9 +8,13 @@
 
 pub mod conv;
 #[cfg(target_arch = "x86_64")]
+pub mod conv3d;
+#[cfg(target_arch = "x86_64")]
 mod direct;
+pub mod frames;
 pub mod norm;
 pub mod pointwise;
+pub mod pool;
 pub mod upsample;
 
 use burn::backend::AutodiffBackend;
@@ -50,6 +54,105 @@ pub trait KernelBackend: Backend {
 
     /// Bilinear upsampling to exactly twice the height and width (half-pixel centres).
     fn upsample2x(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// `y = conv3d(x, weight) + bias`, stride 1, one group: a 3×3×3 kernel with zero padding 1
+    /// (`conv3d`; x86-64 CPUs with AVX-512 or AVX2 + FMA only) or a 1×k×k one, k odd, with
+    /// padding (0, k/2, k/2) (`frames`; any CPU). The weight's shape says which.
+    fn conv3d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// Max pooling of `[B, C, T, H, W]` over `kt × 2 × 2` windows, stride the window (`pool`).
+    fn max_pool(x: FloatTensor<Self>, kt: usize) -> FloatTensor<Self>;
+}
+
+fn pool_shape(x: &FloatTensor<Flex>, kt: usize) -> pool::Pool {
+    let [b, c, t, h, w] = x.shape().dims::<5>();
+    pool::Pool {
+        planes: b * c,
+        t,
+        h,
+        w,
+        kt,
+    }
+}
+
+fn flex_max_pool(x: &FloatTensor<Flex>, kt: usize) -> (FloatTensor<Flex>, Vec<u8>) {
+    let p = pool_shape(x, kt);
+    let [b, c, ..] = x.shape().dims::<5>();
+    let [t, h, w] = p.out();
+    let xc = x.to_contiguous();
+    let (y, idx) = pool::forward(&p, xc.storage());
+    (flex_tensor(y, vec![b, c, t, h, w]), idx)
+}
+
+#[cfg(target_arch = "x86_64")]
+fn dims3(x: &FloatTensor<Flex>, weight: &FloatTensor<Flex>) -> conv3d::Dims3 {
+    let (xs, ws) = (x.shape(), weight.shape());
+    conv3d::Dims3 {
+        batch: xs[0],
+        c_in: xs[1],
+        c_out: ws[0],
+        t: xs[2],
+        h: xs[3],
+        w: xs[4],
+    }
+}
+
+/// The shapes of a 1×k×k convolution, or `None` for a 3×3×3 one.
+fn dims_frames(x: &FloatTensor<Flex>, weight: &FloatTensor<Flex>) -> Option<frames::Dims1> {
+    let ([batch, c_in, t, h, w], ws) = (x.shape().dims::<5>(), weight.shape());
+    (ws[2] == 1).then(|| frames::Dims1 {
+        batch,
+        c_in,
+        c_out: ws[0],
+        t,
+        h,
+        w,
+        k: ws[3],
+    })
+}
+
+fn flex_conv3d(
+    x: &FloatTensor<Flex>,
+    weight: &FloatTensor<Flex>,
+    bias: &FloatTensor<Flex>,
+) -> FloatTensor<Flex> {
+    if let Some(d) = dims_frames(x, weight) {
+        let (x, w, b) = (
+            x.to_contiguous(),
+            weight.to_contiguous(),
+            bias.to_contiguous(),
+        );
+        let y = frames::forward(&d, x.storage(), w.storage(), Some(b.storage()));
+        return flex_tensor(y, vec![d.batch, d.c_out, d.t, d.h, d.w]);
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let d = dims3(x, weight);
+        let (x, w, b) = (
+            x.to_contiguous(),
+            weight.to_contiguous(),
+            bias.to_contiguous(),
+        );
+        let y = conv3d::forward(&d, x.storage(), w.storage(), Some(b.storage()));
+        flex_tensor(y, vec![d.batch, d.c_out, d.t, d.h, d.w])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (x, weight, bias);
+        unreachable!("conv3d: the caller checks `conv3d_available()`")
+    }
+}
+
+/// Whether this CPU runs the fused 3×3×3 convolution (`KernelBackend::conv3d`).
+pub fn conv3d_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return conv3d::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 fn dims(x: &FloatTensor<Flex>, weight: &FloatTensor<Flex>) -> Dims {
@@ -171,6 +274,36 @@ impl KernelBackend for Flex {
     fn upsample2x(x: FloatTensor<Self>) -> FloatTensor<Self> {
         flex_upsample(&x)
     }
+
+    fn conv3d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        flex_conv3d(&x, &weight, &bias)
+    }
+
+    fn max_pool(x: FloatTensor<Self>, kt: usize) -> FloatTensor<Self> {
+        flex_max_pool(&x, kt).0
+    }
+}
+
+#[derive(Debug)]
+struct PoolGrad;
+
+impl Backward<Flex, 1> for PoolGrad {
+    /// The pool's shape, the input's shape and each window's winner.
+    type State = (pool::Pool, Vec<usize>, Vec<u8>);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let (p, shape, idx) = ops.state;
+        if let Some(node) = node {
+            let dx = pool::backward(&p, &idx, dy.storage());
+            grads.register::<Flex>(node.id, flex_tensor(dx, shape));
+        }
+    }
 }
 
 #[derive(Debug)]
@@ -248,6 +381,63 @@ impl Backward<Flex, 3> for ConvGrad {
     }
 }
 
+#[derive(Debug)]
+struct Conv3Grad;
+
+impl Backward<Flex, 3> for Conv3Grad {
+    type State = (FloatTensor<Flex>, FloatTensor<Flex>);
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        if let Some(d) = dims_frames(&ops.state.0, &ops.state.1) {
+            let [node_x, node_w, node_b] = ops.parents;
+            let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+            let (x, w) = (ops.state.0.to_contiguous(), ops.state.1.to_contiguous());
+            let (dx, dw, db) =
+                frames::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
+            let shapes = [
+                vec![d.batch, d.c_in, d.t, d.h, d.w],
+                vec![d.c_out, d.c_in, 1, d.k, d.k],
+                vec![d.c_out],
+            ];
+            for ((node, g), shape) in [node_x, node_w, node_b]
+                .into_iter()
+                .zip([dx, dw, db])
+                .zip(shapes)
+            {
+                if let Some(node) = node {
+                    grads.register::<Flex>(node.id, flex_tensor(g, shape));
+                }
+            }
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            let [node_x, node_w, node_b] = ops.parents;
+            let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+            let (x, w) = ops.state;
+            let d = dims3(&x, &w);
+            let (x, w) = (x.to_contiguous(), w.to_contiguous());
+            let (dx, dw, db) =
+                conv3d::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
+            let x_shape = vec![d.batch, d.c_in, d.t, d.h, d.w];
+            if let Some(node) = node_x {
+                grads.register::<Flex>(node.id, flex_tensor(dx, x_shape));
+            }
+            if let Some(node) = node_w {
+                grads.register::<Flex>(node.id, flex_tensor(dw, vec![d.c_out, d.c_in, 3, 3, 3]));
+            }
+            if let Some(node) = node_b {
+                grads.register::<Flex>(node.id, flex_tensor(db, vec![d.c_out]));
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (ops, grads);
+            unreachable!("conv3d: the caller checks `conv3d_available()`")
+        }
+    }
+}
+
 impl<C: CheckpointStrategy> KernelBackend for Autodiff<Flex, C> {
     fn conv(
         x: FloatTensor<Self>,
@@ -303,6 +493,29 @@ impl<C: CheckpointStrategy> KernelBackend for Autodiff<Flex, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => prep.finish(shape, y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
+    }
+
+    fn conv3d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let parents = [x.node(), weight.node(), bias.node()];
+        let y = flex_conv3d(x.primitive(), weight.primitive(), bias.primitive());
+        match Conv3Grad.prepare::<C>(parents).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep.finish((x.into_primitive(), weight.into_primitive()), y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        }
+    }
+
+    fn max_pool(x: FloatTensor<Self>, kt: usize) -> FloatTensor<Self> {
+        let (y, idx) = flex_max_pool(x.primitive(), kt);
+        let p = pool_shape(x.primitive(), kt);
+        let shape = x.primitive().shape().dims::<5>().to_vec();
+        match PoolGrad.prepare::<C>([x.node()]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep.finish((p, shape, idx), y),
             OpsKind::UnTracked(prep) => prep.finish(y),
         }
     }
@@ -382,6 +595,27 @@ pub fn conv2d_3x3(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>) -> Tensor<4>
         x.into_dispatch(),
         weight.into_dispatch(),
         bias.into_dispatch(),
+    ))
+}
+
+/// A 3D convolution, stride 1, of `x` `[B, C, T, H, W]` with `weight` `[O, C, 3, 3, 3]`
+/// (padding 1, on the fused kernel `conv3d`) or `[O, C, 1, k, k]`, k odd (padding
+/// (0, k/2, k/2), on `frames`), and `bias` `[O]`. The caller checks `on_flex`, and
+/// `conv3d_available()` for a 3×3×3 kernel.
+pub fn conv3d_on_kernels(x: Tensor<5>, weight: Tensor<5>, bias: Tensor<1>) -> Tensor<5> {
+    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::conv3d(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+    ))
+}
+
+/// Max pooling of `x` `[B, C, T, H, W]` over `kt × 2 × 2` windows (`kt` 1 or 2), stride the
+/// window, sizes rounded down, on our kernel (`pool`). The caller checks `on_flex`.
+pub fn max_pool3d(x: Tensor<5>, kt: usize) -> Tensor<5> {
+    Tensor::from_dispatch(<burn::backend::Dispatch as KernelBackend>::max_pool(
+        x.into_dispatch(),
+        kt,
     ))
 }
 
