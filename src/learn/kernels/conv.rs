@@ -107,13 +107,12 @@ pub(super) fn matmul(
     }
 }
 
-/// Column ranges of one output row that read inside the image for a horizontal shift `dx`.
-fn span(w: usize, dx: isize) -> (usize, usize) {
-    match dx {
-        -1 => (1, w),
-        1 => (0, w.saturating_sub(1)),
-        _ => (0, w),
-    }
+/// The output columns `lo..hi` of a row of `w` that read inside the row for a horizontal
+/// shift `dx` (empty when |dx| ≥ w).
+pub(super) fn span(w: usize, dx: isize) -> (usize, usize) {
+    let lo = (-dx).max(0) as usize;
+    let hi = (w as isize - dx).clamp(0, w as isize) as usize;
+    (lo.min(hi), hi)
 }
 
 /// `col[(c·9 + tap), p]` = the input at pixel p shifted by the tap, zero outside the image.
@@ -451,16 +450,7 @@ mod tests {
         y
     }
 
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n)
-            .map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32)
-            .map(|v| v / (1u32 << 24) as f32 - 0.5)
-            .collect()
-    }
-
-    fn dot(a: &[f32], b: &[f32]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
-    }
+    use crate::learn::kernels::test_values::{dot, values};
 
     #[test]
     fn forward_matches_the_definition_and_backward_is_its_adjoint() {

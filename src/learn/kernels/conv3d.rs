@@ -304,16 +304,7 @@ mod tests {
         out
     }
 
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n)
-            .map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32)
-            .map(|v| v / (1u32 << 24) as f32 - 0.5)
-            .collect()
-    }
-
-    fn dot(a: &[f32], b: &[f32]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
-    }
+    use crate::learn::kernels::test_values::{dot, values};
 
     /// Forward against the definition; each gradient as the adjoint of its linear map
     /// (⟨dy, J·v⟩ = ⟨Jᵀ·dy, v⟩), on shapes with partial channel blocks, one frame, one pixel

@@ -7,7 +7,7 @@
 
 use rayon::prelude::*;
 
-use super::conv::{View, matmul};
+use super::conv::{View, add_bias_grad, matmul, span};
 
 /// Frames per im2col block: 4 frames of 72² with 3 channels and 25 taps are a 6 MB matrix.
 const FRAMES: usize = 4;
@@ -45,13 +45,6 @@ impl Dims1 {
         let r = (self.k / 2) as isize;
         ((tap / self.k) as isize - r, (tap % self.k) as isize - r)
     }
-}
-
-/// The output columns `lo..hi` of a row that read inside a row of `w` for a shift `dx`.
-fn span(w: usize, dx: isize) -> (usize, usize) {
-    let lo = (-dx).max(0) as usize;
-    let hi = (w as isize - dx).clamp(0, w as isize) as usize;
-    (lo.min(hi), hi)
 }
 
 /// `col[(c·k² + tap)·n + f·hw + p]` = frame `t0 + f` of channel c at pixel p shifted by the tap,
@@ -223,10 +216,8 @@ pub fn backward(
                     col2im(&col, d, t0, nt, dxb);
                 }
             }
-            let db = dyb
-                .chunks(tt * hw)
-                .map(|plane| plane.iter().sum::<f32>())
-                .collect();
+            let mut db = vec![0.0f32; co];
+            add_bias_grad(&mut db, dyb, tt * hw);
             (dw, db)
         })
         .collect();
@@ -285,15 +276,7 @@ mod tests {
         y
     }
 
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n)
-            .map(|i| (((i as u32).wrapping_mul(2_654_435_761) ^ seed) % 1000) as f32 / 500.0 - 1.0)
-            .collect()
-    }
-
-    fn dot(a: &[f32], b: &[f32]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
-    }
+    use crate::learn::kernels::test_values::{dot, values};
 
     #[test]
     fn forward_matches_the_definition_and_backward_is_its_adjoint() {

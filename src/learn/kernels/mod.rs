@@ -17,6 +17,21 @@ pub mod pointwise;
 pub mod pool;
 pub mod upsample;
 
+/// Deterministic test inputs in [-0.5, 0.5) and an f64 dot product, for the kernels' tests.
+#[cfg(test)]
+pub(crate) mod test_values {
+    pub fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32)
+            .map(|v| v / (1u32 << 24) as f32 - 0.5)
+            .collect()
+    }
+
+    pub fn dot(a: &[f32], b: &[f32]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
+    }
+}
+
 use burn::backend::AutodiffBackend;
 use burn::backend::autodiff::Autodiff;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
@@ -120,31 +135,22 @@ fn flex_conv3d(
     weight: &FloatTensor<Flex>,
     bias: &FloatTensor<Flex>,
 ) -> FloatTensor<Flex> {
-    if let Some(d) = dims_frames(x, weight) {
-        let (x, w, b) = (
-            x.to_contiguous(),
-            weight.to_contiguous(),
-            bias.to_contiguous(),
-        );
-        let y = frames::forward(&d, x.storage(), w.storage(), Some(b.storage()));
-        return flex_tensor(y, vec![d.batch, d.c_out, d.t, d.h, d.w]);
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        let d = dims3(x, weight);
-        let (x, w, b) = (
-            x.to_contiguous(),
-            weight.to_contiguous(),
-            bias.to_contiguous(),
-        );
-        let y = conv3d::forward(&d, x.storage(), w.storage(), Some(b.storage()));
-        flex_tensor(y, vec![d.batch, d.c_out, d.t, d.h, d.w])
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = (x, weight, bias);
-        unreachable!("conv3d: the caller checks `conv3d_available()`")
-    }
+    let [batch, _, t, h, w] = x.shape().dims::<5>();
+    let c_out = weight.shape()[0];
+    let (x, weight, bias) = (
+        x.to_contiguous(),
+        weight.to_contiguous(),
+        bias.to_contiguous(),
+    );
+    let (xs, ws, b) = (x.storage(), weight.storage(), Some(bias.storage()));
+    let y = match dims_frames(&x, &weight) {
+        Some(d) => frames::forward(&d, xs, ws, b),
+        #[cfg(target_arch = "x86_64")]
+        None => conv3d::forward(&dims3(&x, &weight), xs, ws, b),
+        #[cfg(not(target_arch = "x86_64"))]
+        None => unreachable!("conv3d: the caller checks `conv3d_available()`"),
+    };
+    flex_tensor(y, vec![batch, c_out, t, h, w])
 }
 
 /// Whether this CPU runs the fused 3×3×3 convolution (`KernelBackend::conv3d`).
@@ -388,52 +394,30 @@ impl Backward<Flex, 3> for Conv3Grad {
     type State = (FloatTensor<Flex>, FloatTensor<Flex>);
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
-        if let Some(d) = dims_frames(&ops.state.0, &ops.state.1) {
-            let [node_x, node_w, node_b] = ops.parents;
-            let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
-            let (x, w) = (ops.state.0.to_contiguous(), ops.state.1.to_contiguous());
-            let (dx, dw, db) =
-                frames::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
-            let shapes = [
-                vec![d.batch, d.c_in, d.t, d.h, d.w],
-                vec![d.c_out, d.c_in, 1, d.k, d.k],
-                vec![d.c_out],
-            ];
-            for ((node, g), shape) in [node_x, node_w, node_b]
-                .into_iter()
-                .zip([dx, dw, db])
-                .zip(shapes)
-            {
-                if let Some(node) = node {
-                    grads.register::<Flex>(node.id, flex_tensor(g, shape));
-                }
-            }
-            return;
-        }
-        #[cfg(target_arch = "x86_64")]
+        let [node_x, node_w, node_b] = ops.parents;
+        let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
+        let (x, w) = (ops.state.0.to_contiguous(), ops.state.1.to_contiguous());
+        let (xs, ws, dys, want_dx) = (x.storage(), w.storage(), dy.storage(), node_x.is_some());
+        let (dx, dw, db) = match dims_frames(&x, &w) {
+            Some(d) => frames::backward(&d, xs, ws, dys, want_dx),
+            #[cfg(target_arch = "x86_64")]
+            None => conv3d::backward(&dims3(&x, &w), xs, ws, dys, want_dx),
+            #[cfg(not(target_arch = "x86_64"))]
+            None => unreachable!("conv3d: the caller checks `conv3d_available()`"),
+        };
+        let (x_shape, w_shape) = (
+            x.shape().dims::<5>().to_vec(),
+            w.shape().dims::<5>().to_vec(),
+        );
+        let b_shape = vec![w_shape[0]];
+        for ((node, g), shape) in [node_x, node_w, node_b]
+            .into_iter()
+            .zip([dx, dw, db])
+            .zip([x_shape, w_shape, b_shape])
         {
-            let [node_x, node_w, node_b] = ops.parents;
-            let dy = grads.consume::<Flex>(&ops.node).to_contiguous();
-            let (x, w) = ops.state;
-            let d = dims3(&x, &w);
-            let (x, w) = (x.to_contiguous(), w.to_contiguous());
-            let (dx, dw, db) =
-                conv3d::backward(&d, x.storage(), w.storage(), dy.storage(), node_x.is_some());
-            let x_shape = vec![d.batch, d.c_in, d.t, d.h, d.w];
-            if let Some(node) = node_x {
-                grads.register::<Flex>(node.id, flex_tensor(dx, x_shape));
+            if let Some(node) = node {
+                grads.register::<Flex>(node.id, flex_tensor(g, shape));
             }
-            if let Some(node) = node_w {
-                grads.register::<Flex>(node.id, flex_tensor(dw, vec![d.c_out, d.c_in, 3, 3, 3]));
-            }
-            if let Some(node) = node_b {
-                grads.register::<Flex>(node.id, flex_tensor(db, vec![d.c_out]));
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            let _ = (ops, grads);
-            unreachable!("conv3d: the caller checks `conv3d_available()`")
         }
     }
 }

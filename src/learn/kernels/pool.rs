@@ -107,12 +107,7 @@ pub fn backward(p: &Pool, idx: &[u8], dy: &[f32]) -> Vec<f32> {
 mod tests {
     use super::*;
 
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n)
-            .map(|i| ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32)
-            .map(|v| v / (1u32 << 24) as f32 - 0.5)
-            .collect()
-    }
+    use crate::learn::kernels::test_values::values;
 
     /// Each output against the maximum of its window taken directly, odd sizes rounding
     /// down; the gradient sums to the output gradient and sits on the winners; NaN wins.
