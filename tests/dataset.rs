@@ -6,6 +6,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
+use biofacenet::physics::skin::Preset;
+use biofacenet::video::synthesize::retone::tone_ranges;
 
 fn bin() -> Command {
     Command::cargo_bin("biofacenet").unwrap()
@@ -376,11 +378,12 @@ fn synthesize_re_tones_a_face_to_the_type_asked_for() {
         serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
     let edit = &meta["skin_type_edit"];
     assert_eq!(edit["skin_type"], 6);
-    // Type VI's melanin range in the set's skin model (`simulate::type_ranges`).
-    let (lo, hi) = match meta["preset"].as_str().unwrap() {
-        "layered" => (0.22, 0.28),
-        _ => (0.28, 0.40),
+    // Type VI's re-tone range in the set's skin model (`retone::tone_ranges`).
+    let preset = match meta["preset"].as_str().unwrap() {
+        "layered" => Preset::Layered,
+        _ => Preset::Paper,
     };
+    let (lo, hi) = tone_ranges(preset).unwrap()[5];
     let after = edit["level_after"].as_f64().unwrap();
     assert!((lo..=hi).contains(&after), "{edit}");
     let o = bin()
@@ -474,8 +477,10 @@ fn photo_identities_are_decomposed_once_and_re_toned_in_their_checkpoints_units(
             .all(|l| l.contains(",photo_astronaut,photo,")),
         "{csv}"
     );
-    for (subject, lo, hi) in [("subject1", 0.03, 0.06), ("subject2", 0.28, 0.40)] {
-        // The tiny run is trained with the `paper` preset: its type ranges.
+    let ranges = tone_ranges(Preset::Paper).unwrap();
+    for (subject, (lo, hi)) in [("subject1", ranges[1]), ("subject2", ranges[5])] {
+        // The tiny run is trained with the `paper` preset: its re-tone ranges, as light as the
+        // calibrated model's types II and VI.
         let meta: serde_json::Value = serde_json::from_slice(
             &std::fs::read(out.join("videos").join(subject).join("meta.json")).unwrap(),
         )

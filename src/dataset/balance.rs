@@ -3,65 +3,12 @@
 //! reflector), and per Fitzpatrick group whether the mean lies in measured skin's ranges
 //! (`simulate::MEASURED`).
 
-use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
 use serde::Serialize;
 
-use crate::error::Result;
-use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
-use crate::physics::image::render_pixel;
-use crate::physics::light::{Illuminant, LightBasis};
-use crate::physics::skin::{Preset, SkinModel};
-use crate::simulate::{FITZPATRICK_NAMES, MEASURED, render_step};
-use crate::spectra::{CameraDatabase, Grid};
+use crate::simulate::{FITZPATRICK_NAMES, MEASURED};
 
-/// What is fixed for measuring albedos' Lab under one skin model.
-pub struct LabMeter {
-    skin: SkinModel,
-    e: Vec<f64>,
-    s: Rgb<Vec<f64>>,
-    t: [[f64; 3]; 3],
-    white: [f64; 3],
-}
-
-impl LabMeter {
-    pub fn new(preset: Preset) -> Result<Self> {
-        let grid = Grid::new(render_step(crate::scene::Spectral::default().step_nm))?;
-        let skin = SkinModel::new(preset, &grid)?;
-        let (w, cct) = Illuminant::parse("d65")?.one_hot();
-        let e = LightBasis::new(&grid)?.mixture(&w, cct);
-        let db = CameraDatabase::load()?;
-        let s = CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities([0.0, 0.0], &grid);
-        let t = camera::t_matrix(&s, &camera::cmf_on_grid(&grid)?)?;
-        let white = render_pixel(&vec![1.0; grid.len()], &e, &s, &t).linear_srgb;
-        Ok(Self {
-            skin,
-            e,
-            s,
-            t,
-            white,
-        })
-    }
-
-    /// The mean CIELAB over every `stride`-th skin texel of the maps.
-    pub fn mean_lab(&self, fmel: &[f64], fblood: &[f64], mask: &[bool], stride: usize) -> [f64; 3] {
-        let (mut acc, mut n) = ([0.0; 3], 0usize);
-        for k in (0..fmel.len()).filter(|&k| mask[k]).step_by(stride.max(1)) {
-            let p = render_pixel(
-                &self.skin.reflectance(fmel[k], fblood[k]),
-                &self.e,
-                &self.s,
-                &self.t,
-            );
-            let c: [f64; 3] = std::array::from_fn(|i| (p.linear_srgb[i] / self.white[i]).max(0.0));
-            let l: Lab<D65, f64> = LinSrgb::new(c[0], c[1], c[2]).into_color();
-            acc[0] += l.l;
-            acc[1] += l.a;
-            acc[2] += l.b;
-            n += 1;
-        }
-        acc.map(|v| v / n.max(1) as f64)
-    }
-}
+/// The CIELAB meter (moved to `video::synthesize::retone`, whose re-tone aims by it).
+pub use crate::video::synthesize::retone::LabMeter;
 
 /// Per type: how many videos and their albedos' mean Lab.
 #[derive(Debug, Clone, Serialize)]
@@ -133,6 +80,7 @@ pub fn tally(items: &[(u8, [f64; 3])]) -> (Vec<TypeBalance>, Vec<GroupBalance>) 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::skin::Preset;
     use crate::video::synthesize::retone::{masked_pearson, retone};
 
     #[test]

@@ -54,6 +54,8 @@ pub struct Anchor {
     face_px: f64,
     /// The mesh's box at rest, frame pixels: x and y least, then most.
     rest_box: [f64; 4],
+    /// The mesh's lower outline at rest, per pixel column (`lower_outline`).
+    rest_jaw: Vec<f64>,
     /// The maps the photo shows, where the video's are re-toned (`--skin-type`): the rest
     /// colour is theirs, so the skin moves from the photo's tone to the type's.
     photo_maps: Option<Source>,
@@ -66,20 +68,57 @@ pub struct Anchor {
     skin_colour: std::sync::OnceLock<Option<SkinColour>>,
 }
 
-/// How far a re-tone reaches off the mesh at photo pixel (x, y), 0..1: below the mesh's box
-/// at rest (`b`: x and y least, then most), in its middle 60 % across (the neck is narrower
-/// than the face), all of it to 0.4 of the face's height `f` under the chin, fading to none
-/// over the next 0.2 of it and over 0.05 of it outside that width; nowhere else (the ears and
-/// the hair and room beside the face are left alone).
-fn reach(b: [f64; 4], f: f64, x: f64, y: f64) -> f64 {
+/// How far a re-tone reaches off the mesh at photo pixel (x, y), 0..1: under the mesh's lower
+/// outline at rest (`jaw`: per pixel column, `lower_outline`), so under the chin and under the
+/// jaw's sides alike; in the middle 60 % of the mesh's box `b` across (x and y least, then most:
+/// the neck is narrower than the face), all of it to 0.4 of the face's height `f` under the
+/// outline, fading to none over the next 0.2 of it and over 0.05 of it outside that width;
+/// nowhere else (the ears and the hair and room beside the face are left alone).
+fn reach(b: [f64; 4], jaw: &[f64], f: f64, x: f64, y: f64) -> f64 {
     let (mid, half) = ((b[0] + b[2]) / 2.0, 0.3 * (b[2] - b[0]));
     let side = ((x - mid).abs() - half).max(0.0) / f;
-    let below = (y - b[3]) / f;
+    let column = if x.is_finite() && x >= 0.0 {
+        jaw.get(x as usize).copied().unwrap_or(f64::NAN)
+    } else {
+        f64::NAN
+    };
+    let below = (y - column) / f;
     if below.is_nan() || below < 0.0 {
         return 0.0;
     }
     let out = (side / 0.05).max((below - 0.4) / 0.2);
     (1.0 - out).clamp(0.0, 1.0)
+}
+
+/// The mesh's lower outline at rest, per pixel column of a `side`-wide frame: the largest y at
+/// which any triangle's edge crosses the column's centre (NaN where none does), the lowest
+/// point of the projected mesh there.
+fn lower_outline(rest_xy: &[[f64; 2]], tris: &[[usize; 3]], side: usize) -> Vec<f64> {
+    let mut jaw = vec![f64::NAN; side];
+    for t in tris {
+        for (i, j) in [(0, 1), (1, 2), (2, 0)] {
+            let (a, b) = (rest_xy[t[i]], rest_xy[t[j]]);
+            if !a.iter().chain(&b).all(|v| v.is_finite()) {
+                continue;
+            }
+            let (a, b) = if a[0] <= b[0] { (a, b) } else { (b, a) };
+            // The columns whose centre k + 0.5 lies in [a.x, b.x].
+            let lo = (a[0] - 0.5).ceil().max(0.0) as usize;
+            let hi = ((b[0] - 0.5).floor() + 1.0).max(0.0) as usize;
+            for (k, jy) in jaw.iter_mut().enumerate().take(hi.min(side)).skip(lo) {
+                let y = if b[0] > a[0] {
+                    let w = ((k as f64 + 0.5 - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0);
+                    a[1] + w * (b[1] - a[1])
+                } else {
+                    a[1].max(b[1])
+                };
+                if jy.is_nan() || y > *jy {
+                    *jy = y;
+                }
+            }
+        }
+    }
+    jaw
 }
 
 /// `field`'s mean over `source`'s skin texels (1 where there are none).
@@ -304,6 +343,7 @@ impl Anchor {
                 ]
             });
         let (lo, hi) = (rest_box[1], rest_box[3]);
+        let rest_jaw = lower_outline(&rest_xy, &mesh.tris, side);
         Ok(Self {
             side,
             photo: resample(photo, side),
@@ -315,6 +355,7 @@ impl Anchor {
             rest_normals,
             face_px: (hi - lo).max(1.0),
             rest_box,
+            rest_jaw,
             photo_maps: None,
             retone: std::sync::OnceLock::new(),
             skin_colour: std::sync::OnceLock::new(),
@@ -460,8 +501,8 @@ impl Anchor {
                 // A re-tone reaches the skin just off the mesh under the chin (the neck):
                 // what has the skin's colour, at the skin's mean ratio, as far as `reach` says.
                 if let (Some((_, m)), Some(sc)) = (retone, skin_colour) {
-                    let share =
-                        reach(self.rest_box, self.face_px, qx, qy) * sc.likeness_off_mesh(c);
+                    let share = reach(self.rest_box, &self.rest_jaw, self.face_px, qx, qy)
+                        * sc.likeness_off_mesh(c);
                     if share > 0.0 {
                         for ch in 0..3 {
                             c[ch] *= 1.0 + share * (m[ch] - 1.0);
@@ -528,20 +569,53 @@ mod tests {
     #[test]
     fn a_re_tone_reaches_the_neck_and_no_further() {
         let (b, f) = ([40.0, 20.0, 80.0, 70.0], 50.0);
+        // The outline: the chin at 70 within 5 px of the middle, the jaw rising beyond it.
+        let jaw: Vec<f64> = (0..120)
+            .map(|x| {
+                let x = x as f64 + 0.5;
+                if (40.0..=80.0).contains(&x) {
+                    70.0 - ((x - 60.0).abs() - 5.0).max(0.0) * 10.0 / 15.0
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
         // Under the chin: all of it to 0.4 of the face's height, half at 0.5, none at 0.6.
-        assert_eq!(reach(b, f, 60.0, 70.0 + 20.0), 1.0);
-        assert!((reach(b, f, 60.0, 70.0 + 25.0) - 0.5).abs() < 1e-12);
-        assert!(reach(b, f, 60.0, 70.0 + 30.0) < 1e-9);
+        assert_eq!(reach(b, &jaw, f, 60.0, 70.0 + 20.0), 1.0);
+        assert!((reach(b, &jaw, f, 60.0, 70.0 + 25.0) - 0.5).abs() < 1e-12);
+        assert!(reach(b, &jaw, f, 60.0, 70.0 + 30.0) < 1e-9);
+        // Under the jaw's side, above the chin's level: the outline there is at 67.
+        assert_eq!(reach(b, &jaw, f, 50.5, 68.0), 1.0);
+        assert_eq!(reach(b, &jaw, f, 50.5, 66.0), 0.0);
         // The neck's width: the middle 60 %, fading over 0.05 of the height beyond.
-        assert_eq!(reach(b, f, 60.0 + 12.0, 75.0), 1.0);
-        assert!((reach(b, f, 60.0 + 12.0 + 1.25, 75.0) - 0.5).abs() < 1e-12);
-        assert_eq!(reach(b, f, 60.0 - 12.0 - 2.5, 75.0), 0.0);
-        // Beside the face, above it, and in it (the mesh's own pixels re-tone themselves).
-        assert_eq!(reach(b, f, 85.0, 45.0), 0.0);
-        assert_eq!(reach(b, f, 60.0, 19.0), 0.0);
-        assert_eq!(reach(b, f, 60.0, 45.0), 0.0);
-        assert_eq!(reach(b, f, 60.0, f64::NAN), 0.0);
-        assert!(reach(b, f, f64::NAN, 75.0).is_finite());
+        assert_eq!(reach(b, &jaw, f, 60.0 + 12.0, 75.0), 1.0);
+        assert!((reach(b, &jaw, f, 60.0 + 12.0 + 1.25, 75.0) - 0.5).abs() < 1e-9);
+        assert_eq!(reach(b, &jaw, f, 60.0 - 12.0 - 2.5, 75.0), 0.0);
+        // Beside the face (no outline), above it, and in it (the mesh's own pixels re-tone
+        // themselves).
+        assert_eq!(reach(b, &jaw, f, 85.0, 75.0), 0.0);
+        assert_eq!(reach(b, &jaw, f, 60.0, 19.0), 0.0);
+        assert_eq!(reach(b, &jaw, f, 60.0, 45.0), 0.0);
+        assert_eq!(reach(b, &jaw, f, 60.0, f64::NAN), 0.0);
+        assert_eq!(reach(b, &jaw, f, f64::NAN, 75.0), 0.0);
+        assert_eq!(reach(b, &jaw, f, -3.0, 75.0), 0.0);
+    }
+
+    #[test]
+    fn the_lower_outline_is_the_lowest_edge_crossing_each_column() {
+        // A triangle pointing down to (5, 8), and a degenerate one (a vertical sliver) at x 11.5.
+        let xy = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [5.0, 8.0],
+            [11.5, 1.0],
+            [11.5, 3.0],
+        ];
+        let jaw = lower_outline(&xy, &[[0, 1, 2], [3, 4, 3]], 14);
+        for (k, want) in [(0, 0.8), (4, 7.2), (5, 7.2), (9, 0.8), (11, 3.0)] {
+            assert!((jaw[k] - want).abs() < 1e-12, "column {k}: {}", jaw[k]);
+        }
+        assert!(jaw[10].is_nan() && jaw[12].is_nan() && jaw[13].is_nan());
     }
 
     #[test]

@@ -10,14 +10,26 @@
 //! texels above the percentile are clamped. The log map is then an affine function of the
 //! original's, so the log pattern's correlation with the original's is 1 but for those texels.
 //!
-//! The ranges are `simulate`'s per-type base melanin ranges for the skin model the maps are in
-//! (`simulate::type_ranges`): for `layered` they were calibrated so each type's mean colour under
-//! D65 lands in measured skin's CIELAB (`bench --only fidelity`: Xiao et al. 2017, light I–II,
-//! medium III–IV, dark V, darkest VI); `paper`/`bioface` use the paper's 1.3–43 % split in six.
+//! The ranges are [`tone_ranges`], in the units of the skin model the maps are in. For `layered`
+//! they are `simulate`'s per-type base melanin ranges, calibrated so each type's mean colour
+//! under D65 lands in measured skin's CIELAB (`bench --only fidelity`: Xiao et al. 2017, light
+//! I–II, medium III–IV, dark V, darkest VI). `paper` and `bioface` simulate from the paper's
+//! 1.3–43 % split in six, which renders type VI at L* 16 (measured: 27–46), so a face
+//! decomposed by a paper run and re-toned to VI by that split came out nearly black; a re-tone
+//! in those models aims instead at the melanin that renders as light (L*) as `layered`'s range
+//! ends do. `simulate` keeps the paper's split (the training data do not change).
+
+use std::sync::OnceLock;
+
+use palette::{IntoColor, Lab, LinSrgb, white_point::D65};
 
 use crate::error::{Error, Result};
-use crate::physics::skin::Preset;
-use crate::simulate::type_ranges;
+use crate::physics::camera::{self, CameraPca, PcaVariant, Rgb};
+use crate::physics::image::render_pixel;
+use crate::physics::light::{Illuminant, LightBasis};
+use crate::physics::skin::{Preset, SkinModel};
+use crate::simulate::{FBLOOD_BASE, FBLOOD_BASE_LAYERED, FITZPATRICK_FMEL_LAYERED, render_step};
+use crate::spectra::{CameraDatabase, Grid};
 
 /// The largest melanin fraction a re-toned map holds (within the skin model's 0.43, as
 /// `simulate` clamps).
@@ -74,14 +86,109 @@ pub fn target_level(preset: Preset, skin_type: u8, at: f64) -> Result<f64> {
             format!("a position in [0, 1] of the type's melanin range, got {at}"),
         ));
     }
-    let (lo, hi) = type_ranges(preset).0[skin_type as usize - 1];
+    let (lo, hi) = tone_ranges(preset)?[skin_type as usize - 1];
     Ok(lo + at * (hi - lo))
 }
 
-/// The Fitzpatrick type whose range holds melanin level `level` (the nearest range's type
-/// when it lies between or outside them).
-pub fn type_of_level(preset: Preset, level: f64) -> u8 {
-    let ranges = type_ranges(preset).0;
+/// What is fixed for measuring albedos' CIELAB under one skin model, as `bench --only
+/// fidelity` does: the reflectance under D65 seen by the PCA-mean camera, in linear sRGB
+/// relative to a perfect diffuse reflector rendered the same way.
+pub struct LabMeter {
+    skin: SkinModel,
+    e: Vec<f64>,
+    s: Rgb<Vec<f64>>,
+    t: [[f64; 3]; 3],
+    white: [f64; 3],
+}
+
+impl LabMeter {
+    pub fn new(preset: Preset) -> Result<Self> {
+        let grid = Grid::new(render_step(crate::scene::Spectral::default().step_nm))?;
+        let skin = SkinModel::new(preset, &grid)?;
+        let (w, cct) = Illuminant::parse("d65")?.one_hot();
+        let e = LightBasis::new(&grid)?.mixture(&w, cct);
+        let db = CameraDatabase::load()?;
+        let s = CameraPca::compute(&db, PcaVariant::Biofaces)?.sensitivities([0.0, 0.0], &grid);
+        let t = camera::t_matrix(&s, &camera::cmf_on_grid(&grid)?)?;
+        let white = render_pixel(&vec![1.0; grid.len()], &e, &s, &t).linear_srgb;
+        Ok(Self {
+            skin,
+            e,
+            s,
+            t,
+            white,
+        })
+    }
+
+    /// The CIELAB of one texel's melanin and blood.
+    pub fn lab(&self, fmel: f64, fblood: f64) -> [f64; 3] {
+        let p = render_pixel(
+            &self.skin.reflectance(fmel, fblood),
+            &self.e,
+            &self.s,
+            &self.t,
+        );
+        let c: [f64; 3] = std::array::from_fn(|i| (p.linear_srgb[i] / self.white[i]).max(0.0));
+        let l: Lab<D65, f64> = LinSrgb::new(c[0], c[1], c[2]).into_color();
+        [l.l, l.a, l.b]
+    }
+
+    /// The mean CIELAB over every `stride`-th skin texel of the maps.
+    pub fn mean_lab(&self, fmel: &[f64], fblood: &[f64], mask: &[bool], stride: usize) -> [f64; 3] {
+        let (mut acc, mut n) = ([0.0; 3], 0usize);
+        for k in (0..fmel.len()).filter(|&k| mask[k]).step_by(stride.max(1)) {
+            let l = self.lab(fmel[k], fblood[k]);
+            for c in 0..3 {
+                acc[c] += l[c];
+            }
+            n += 1;
+        }
+        acc.map(|v| v / n.max(1) as f64)
+    }
+}
+
+/// The melanin ranges a re-tone aims at, per Fitzpatrick type, in `preset`'s units: `layered`'s
+/// own (calibrated to measured skin); for `paper` and `bioface`, each end of `layered`'s range
+/// carried to the melanin at which the preset's skin (at the middle of its blood range) renders
+/// at the same L* as `layered`'s (at the middle of its own), found by bisection in
+/// [`FMEL_MIN`, `FMEL_MAX`] (L* falls with melanin). Computed once per preset.
+pub fn tone_ranges(preset: Preset) -> Result<[(f64, f64); 6]> {
+    static PAPER: OnceLock<std::result::Result<[(f64, f64); 6], String>> = OnceLock::new();
+    static BIOFACE: OnceLock<std::result::Result<[(f64, f64); 6], String>> = OnceLock::new();
+    let cell = match preset {
+        Preset::Layered => return Ok(FITZPATRICK_FMEL_LAYERED),
+        Preset::Paper => &PAPER,
+        Preset::Bioface => &BIOFACE,
+    };
+    cell.get_or_init(|| lightness_matched(preset).map_err(|e| e.to_string()))
+        .clone()
+        .map_err(|e| Error::Internal(format!("the {preset:?} re-tone ranges: {e}")))
+}
+
+fn lightness_matched(preset: Preset) -> Result<[(f64, f64); 6]> {
+    let (reference, own) = (LabMeter::new(Preset::Layered)?, LabMeter::new(preset)?);
+    let mid = |(lo, hi): (f64, f64)| 0.5 * (lo + hi);
+    let (blood_ref, blood) = (mid(FBLOOD_BASE_LAYERED), mid(FBLOOD_BASE));
+    let matched = |fmel_ref: f64| {
+        let target = reference.lab(fmel_ref, blood_ref)[0];
+        let (mut lo, mut hi) = (FMEL_MIN, FMEL_MAX);
+        for _ in 0..60 {
+            let m = 0.5 * (lo + hi);
+            if own.lab(m, blood)[0] > target {
+                lo = m;
+            } else {
+                hi = m;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    Ok(FITZPATRICK_FMEL_LAYERED.map(|(lo, hi)| (matched(lo), matched(hi))))
+}
+
+/// The Fitzpatrick type whose re-tone range ([`tone_ranges`]) holds melanin level `level` (the
+/// nearest range's type when it lies between or outside them).
+pub fn type_of_level(preset: Preset, level: f64) -> Result<u8> {
+    let ranges = tone_ranges(preset)?;
     let dist = |(lo, hi): (f64, f64)| {
         if level < lo {
             lo - level
@@ -91,9 +198,9 @@ pub fn type_of_level(preset: Preset, level: f64) -> u8 {
             0.0
         }
     };
-    (0..6)
+    Ok((0..6)
         .min_by(|&a, &b| dist(ranges[a]).total_cmp(&dist(ranges[b])))
-        .map_or(1, |k| k as u8 + 1)
+        .map_or(1, |k| k as u8 + 1))
 }
 
 /// What a re-toning did.
@@ -191,6 +298,7 @@ pub fn masked_pearson(a: &[f64], b: &[f64], mask: &[bool]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::simulate::type_ranges;
 
     #[test]
     fn retoning_moves_the_level_into_the_type_and_keeps_the_pattern() {
@@ -208,13 +316,13 @@ mod tests {
             for ty in 1..=6u8 {
                 let mut fmel = fmel0.clone();
                 let r = retone(&mut fmel, &mask, preset, ty, 0.5).unwrap();
-                let (lo, hi) = type_ranges(preset).0[ty as usize - 1];
+                let (lo, hi) = tone_ranges(preset).unwrap()[ty as usize - 1];
                 assert!(
                     (lo..=hi).contains(&r.level_after),
                     "{preset:?} {ty}: {}",
                     r.level_after
                 );
-                assert_eq!(type_of_level(preset, r.level_after), ty);
+                assert_eq!(type_of_level(preset, r.level_after).unwrap(), ty);
                 let corr = masked_pearson(&fmel0, &fmel, &mask);
                 assert!(corr > 0.99, "{preset:?} {ty}: r {corr}");
                 assert!(r.exponent > 0.0 && r.exponent <= 1.0);
@@ -227,6 +335,64 @@ mod tests {
         assert!(retone(&mut fmel, &mask, Preset::Layered, 3, 1.5).is_err());
         let mut zero = vec![0.0; n];
         assert!(retone(&mut zero, &mask, Preset::Layered, 3, 0.5).is_err());
+    }
+
+    #[test]
+    fn a_paper_re_tone_renders_each_type_as_light_as_the_calibrated_model_does() {
+        let (layered, paper) = (
+            LabMeter::new(Preset::Layered).unwrap(),
+            LabMeter::new(Preset::Paper).unwrap(),
+        );
+        let mid = |(lo, hi): (f64, f64)| 0.5 * (lo + hi);
+        let ranges = tone_ranges(Preset::Paper).unwrap();
+        let darkest = crate::simulate::MEASURED
+            .iter()
+            .find(|g| g.types == [6])
+            .unwrap();
+        let mut last = 0.0;
+        for ty in 0..6 {
+            for (end, (r, c)) in [
+                (ranges[ty].0, FITZPATRICK_FMEL_LAYERED[ty].0),
+                (ranges[ty].1, FITZPATRICK_FMEL_LAYERED[ty].1),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let want = layered.lab(c, mid(FBLOOD_BASE_LAYERED))[0];
+                let got = paper.lab(r, mid(FBLOOD_BASE))[0];
+                assert!(
+                    (got - want).abs() < 0.01,
+                    "type {} end {end}: L* {got} for {want}",
+                    ty + 1
+                );
+                // Ordered: each range above the last (the calibrated ranges I–IV touch).
+                assert!(
+                    r >= last && (FMEL_MIN..=FMEL_MAX).contains(&r),
+                    "type {}: {r}",
+                    ty + 1
+                );
+                last = r;
+            }
+            assert!(
+                ranges[ty].1 > ranges[ty].0,
+                "type {}: {:?}",
+                ty + 1,
+                ranges[ty]
+            );
+        }
+        // Type VI's middle: in measured darkest skin's L* with the matched range, far below it
+        // with the paper's own split (what a re-tone used before).
+        let l_matched = paper.lab(mid(ranges[5]), mid(FBLOOD_BASE))[0];
+        let l_split = paper.lab(mid(type_ranges(Preset::Paper).0[5]), mid(FBLOOD_BASE))[0];
+        assert!(
+            (darkest.l.0..=darkest.l.1).contains(&l_matched),
+            "L* {l_matched}"
+        );
+        assert!(l_split < darkest.l.0, "L* {l_split}");
+        assert_eq!(
+            tone_ranges(Preset::Layered).unwrap(),
+            type_ranges(Preset::Layered).0
+        );
     }
 
     #[test]
