@@ -14,11 +14,15 @@
 # whole: its periodogram's bins are then 0.88 BPM apart (1.76 at 30 s).
 # SPECULAR=1 adds the skin's highlights (`[render.specular]` at its defaults) to the rendered
 # faces (anchored ones keep the photo's own).
-# Usage: WEIGHTS=DIR [CHECKPOINT=RUN] [CLIP_S=S] [SPECULAR=1] scripts/toolbox_physnet_check.sh [OUT]
+# PHOTO=FILE (with its landmarks in PHOTO_LANDMARKS=CSV; default the sample photo's) anchors on
+# another photo, e.g. one scripts/grey_dark.py made from the sample photo.
+# Usage: WEIGHTS=DIR [CHECKPOINT=RUN] [CLIP_S=S] [SPECULAR=1] [PHOTO=FILE] scripts/toolbox_physnet_check.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/toolbox_check}
 CLIP_S=${CLIP_S:-60}
+PHOTO=${PHOTO:-data/samples/astronaut.png}
+PHOTO_LANDMARKS=${PHOTO_LANDMARKS:-data/samples/astronaut_landmarks.csv}
 : "${WEIGHTS:?WEIGHTS=DIR, the folder holding the rPPG-Toolbox PhysNet .pth files}"
 BIN=target/release/biofacenet
 cargo build --release --quiet
@@ -42,7 +46,7 @@ if [ -n "${CHECKPOINT:-}" ]; then
   printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\n' > "$OUT/anchored.toml"
   for k in 1 2 3 4 5 6; do
     v="$OUT/anchored/type$k"
-    [ -d "$v" ] || $BIN synthesize --photo data/samples/astronaut.png --landmarks data/samples/astronaut_landmarks.csv \
+    [ -d "$v" ] || $BIN synthesize --photo "$PHOTO" --landmarks "$PHOTO_LANDMARKS" \
         --checkpoint "$CHECKPOINT" --skin-type $k --ppg "synthetic:hr=${hrs[$((k - 1))]},seed=$k" \
         --scene "$OUT/anchored.toml" --seconds "$CLIP_S" --seed $k --out "$v" > /dev/null
   done
