@@ -31,11 +31,9 @@ use crate::render::spec::RenderSpec;
 use crate::render::{Camera, Frame, Renderer};
 use crate::video::synthesize::colour::Colour;
 use crate::video::synthesize::maps::sample_maps;
+use crate::video::synthesize::offmesh::{GRID, OVAL, grid_at, lower_outline, reach};
 use crate::video::synthesize::skin_colour::SkinColour;
 use crate::video::synthesize::sources::Source;
-
-/// The displacement grid's nodes per side.
-const GRID: usize = 17;
 
 /// What stays fixed across an anchored video.
 pub struct Anchor {
@@ -66,59 +64,6 @@ pub struct Anchor {
     /// With `photo_maps`: the photo's skin colour (made at the first frame), which says what in
     /// the openings is skin.
     skin_colour: std::sync::OnceLock<Option<SkinColour>>,
-}
-
-/// How far a re-tone reaches off the mesh at photo pixel (x, y), 0..1: under the mesh's lower
-/// outline at rest (`jaw`: per pixel column, `lower_outline`), so under the chin and under the
-/// jaw's sides alike; in the middle 60 % of the mesh's box `b` across (x and y least, then most:
-/// the neck is narrower than the face), all of it to 0.4 of the face's height `f` under the
-/// outline, fading to none over the next 0.2 of it and over 0.05 of it outside that width;
-/// nowhere else (the ears and the hair and room beside the face are left alone).
-fn reach(b: [f64; 4], jaw: &[f64], f: f64, x: f64, y: f64) -> f64 {
-    let (mid, half) = ((b[0] + b[2]) / 2.0, 0.3 * (b[2] - b[0]));
-    let side = ((x - mid).abs() - half).max(0.0) / f;
-    let column = if x.is_finite() && x >= 0.0 {
-        jaw.get(x as usize).copied().unwrap_or(f64::NAN)
-    } else {
-        f64::NAN
-    };
-    let below = (y - column) / f;
-    if below.is_nan() || below < 0.0 {
-        return 0.0;
-    }
-    let out = (side / 0.05).max((below - 0.4) / 0.2);
-    (1.0 - out).clamp(0.0, 1.0)
-}
-
-/// The mesh's lower outline at rest, per pixel column of a `side`-wide frame: the largest y at
-/// which any triangle's edge crosses the column's centre (NaN where none does), the lowest
-/// point of the projected mesh there.
-fn lower_outline(rest_xy: &[[f64; 2]], tris: &[[usize; 3]], side: usize) -> Vec<f64> {
-    let mut jaw = vec![f64::NAN; side];
-    for t in tris {
-        for (i, j) in [(0, 1), (1, 2), (2, 0)] {
-            let (a, b) = (rest_xy[t[i]], rest_xy[t[j]]);
-            if !a.iter().chain(&b).all(|v| v.is_finite()) {
-                continue;
-            }
-            let (a, b) = if a[0] <= b[0] { (a, b) } else { (b, a) };
-            // The columns whose centre k + 0.5 lies in [a.x, b.x].
-            let lo = (a[0] - 0.5).ceil().max(0.0) as usize;
-            let hi = ((b[0] - 0.5).floor() + 1.0).max(0.0) as usize;
-            for (k, jy) in jaw.iter_mut().enumerate().take(hi.min(side)).skip(lo) {
-                let y = if b[0] > a[0] {
-                    let w = ((k as f64 + 0.5 - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0);
-                    a[1] + w * (b[1] - a[1])
-                } else {
-                    a[1].max(b[1])
-                };
-                if jy.is_nan() || y > *jy {
-                    *jy = y;
-                }
-            }
-        }
-    }
-    jaw
 }
 
 /// `field`'s mean over `source`'s skin texels (1 where there are none).
@@ -389,7 +334,12 @@ impl Anchor {
         std::array::from_fn(|c| (0..3).map(|i| b[i] * self.rest_xy[tri[i]][c]).sum())
     }
 
-    /// The displacement (frame pixels) of the picture off the mesh at frame `k`, on the grid.
+    /// The displacement (frame pixels) of the picture off the mesh at `pose`, on the grid: at
+    /// each node the face oval's (the mesh's border's) vertex displacements averaged with
+    /// weights 1/(d² + s²)², d the node's distance to the vertex now and s 2 % of the side, so
+    /// that just outside the mesh the picture moves as the border next to it does (no seam
+    /// where the two meet); times a Gaussian fall-off of half the face's height in the distance
+    /// to the nearest of them, so the far room stays.
     fn displacement(&self, pose: &Pose) -> Vec<[f64; 2]> {
         let r = pose.rotation();
         let now: Vec<[f64; 2]> = self
@@ -409,10 +359,10 @@ impl Anchor {
             for gx in 0..GRID {
                 let g = [gx as f64 * step, gy as f64 * step];
                 let (mut acc, mut wsum, mut dmin) = ([0.0; 2], 0.0, f64::MAX);
-                for (a, b) in now.iter().zip(&self.rest_xy) {
+                for (a, b) in OVAL.iter().map(|&i| (&now[i], &self.rest_xy[i])) {
                     let d2 = (g[0] - a[0]).powi(2) + (g[1] - a[1]).powi(2);
                     dmin = dmin.min(d2);
-                    let w = 1.0 / (d2 + soft);
+                    let w = 1.0 / (d2 + soft).powi(2);
                     acc[0] += w * (a[0] - b[0]);
                     acc[1] += w * (a[1] - b[1]);
                     wsum += w;
@@ -485,17 +435,7 @@ impl Anchor {
             let slot = samples.slot[p];
             if slot == NONE {
                 // Off the mesh: the picture moved with the face, less so far from it.
-                let (gx, gy) = (
-                    (px / step).min((GRID - 1) as f64 - 1e-9),
-                    (py / step).min((GRID - 1) as f64 - 1e-9),
-                );
-                let (ix, iy) = (gx as usize, gy as usize);
-                let (tx, ty) = (gx - ix as f64, gy - iy as f64);
-                let at = |x: usize, y: usize| grid[y * GRID + x];
-                let d: [f64; 2] = std::array::from_fn(|c| {
-                    (1.0 - ty) * ((1.0 - tx) * at(ix, iy)[c] + tx * at(ix + 1, iy)[c])
-                        + ty * ((1.0 - tx) * at(ix, iy + 1)[c] + tx * at(ix + 1, iy + 1)[c])
-                });
+                let d = grid_at(&grid, step, px, py);
                 let (qx, qy) = (px - d[0], py - d[1]);
                 let mut c = self.photo.bilinear(qx, qy);
                 // A re-tone reaches the skin just off the mesh under the chin (the neck):
@@ -567,55 +507,51 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_re_tone_reaches_the_neck_and_no_further() {
-        let (b, f) = ([40.0, 20.0, 80.0, 70.0], 50.0);
-        // The outline: the chin at 70 within 5 px of the middle, the jaw rising beyond it.
-        let jaw: Vec<f64> = (0..120)
-            .map(|x| {
-                let x = x as f64 + 0.5;
-                if (40.0..=80.0).contains(&x) {
-                    70.0 - ((x - 60.0).abs() - 5.0).max(0.0) * 10.0 / 15.0
-                } else {
-                    f64::NAN
-                }
-            })
-            .collect();
-        // Under the chin: all of it to 0.4 of the face's height, half at 0.5, none at 0.6.
-        assert_eq!(reach(b, &jaw, f, 60.0, 70.0 + 20.0), 1.0);
-        assert!((reach(b, &jaw, f, 60.0, 70.0 + 25.0) - 0.5).abs() < 1e-12);
-        assert!(reach(b, &jaw, f, 60.0, 70.0 + 30.0) < 1e-9);
-        // Under the jaw's side, above the chin's level: the outline there is at 67.
-        assert_eq!(reach(b, &jaw, f, 50.5, 68.0), 1.0);
-        assert_eq!(reach(b, &jaw, f, 50.5, 66.0), 0.0);
-        // The neck's width: the middle 60 %, fading over 0.05 of the height beyond.
-        assert_eq!(reach(b, &jaw, f, 60.0 + 12.0, 75.0), 1.0);
-        assert!((reach(b, &jaw, f, 60.0 + 12.0 + 1.25, 75.0) - 0.5).abs() < 1e-9);
-        assert_eq!(reach(b, &jaw, f, 60.0 - 12.0 - 2.5, 75.0), 0.0);
-        // Beside the face (no outline), above it, and in it (the mesh's own pixels re-tone
-        // themselves).
-        assert_eq!(reach(b, &jaw, f, 85.0, 75.0), 0.0);
-        assert_eq!(reach(b, &jaw, f, 60.0, 19.0), 0.0);
-        assert_eq!(reach(b, &jaw, f, 60.0, 45.0), 0.0);
-        assert_eq!(reach(b, &jaw, f, 60.0, f64::NAN), 0.0);
-        assert_eq!(reach(b, &jaw, f, f64::NAN, 75.0), 0.0);
-        assert_eq!(reach(b, &jaw, f, -3.0, 75.0), 0.0);
-    }
-
-    #[test]
-    fn the_lower_outline_is_the_lowest_edge_crossing_each_column() {
-        // A triangle pointing down to (5, 8), and a degenerate one (a vertical sliver) at x 11.5.
-        let xy = [
-            [0.0, 0.0],
-            [10.0, 0.0],
-            [5.0, 8.0],
-            [11.5, 1.0],
-            [11.5, 3.0],
-        ];
-        let jaw = lower_outline(&xy, &[[0, 1, 2], [3, 4, 3]], 14);
-        for (k, want) in [(0, 0.8), (4, 7.2), (5, 7.2), (9, 0.8), (11, 3.0)] {
-            assert!((jaw[k] - want).abs() < 1e-12, "column {k}: {}", jaw[k]);
+    fn the_picture_off_the_mesh_moves_as_the_border_beside_it() {
+        let side = 128;
+        let photo = Photo {
+            width: side,
+            height: side,
+            rgb: vec![0.5; side * side * 3],
+        };
+        let spec = RenderSpec {
+            size: side,
+            ..RenderSpec::default()
+        };
+        let a = Anchor::new(
+            &photo,
+            (Pose::default(), 0.6 * side as f64 / 16.0),
+            crate::render::sh::white(1.0, 0.0, [0.0, 0.0, 1.0]),
+            &spec,
+            2,
+            0,
+        )
+        .unwrap();
+        let turned = Pose {
+            yaw_deg: 10.0,
+            pitch_deg: -5.0,
+            ..Pose::default()
+        };
+        let grid = a.displacement(&turned);
+        let step = side as f64 / (GRID - 1) as f64;
+        let r = turned.rotation();
+        // At each border vertex (where it is now), the field's displacement against the
+        // vertex's own: the seam a turned face shows is their difference.
+        let (mut worst, mut moved) = (0.0f64, 0.0f64);
+        for &i in &OVAL {
+            let q = a
+                .camera
+                .project(turned.apply(&r, a.mesh.positions[i]), side);
+            let own = [q.x - a.rest_xy[i][0], q.y - a.rest_xy[i][1]];
+            let d = grid_at(&grid, step, q.x, q.y);
+            worst = worst.max(((d[0] - own[0]).powi(2) + (d[1] - own[1]).powi(2)).sqrt());
+            moved = moved.max(own[0].hypot(own[1]));
         }
-        assert!(jaw[10].is_nan() && jaw[12].is_nan() && jaw[13].is_nan());
+        assert!(moved > 3.0, "the border moved {moved} px");
+        assert!(
+            worst < 0.25 * moved,
+            "off by {worst} px where the border moved {moved} px"
+        );
     }
 
     #[test]

@@ -21,6 +21,7 @@ pub mod effects;
 pub mod face;
 pub mod fullres;
 pub mod maps;
+pub(crate) mod offmesh;
 pub mod output;
 pub mod photo;
 pub mod plan;
