@@ -35,6 +35,11 @@ use crate::video::synthesize::offmesh::{GRID, OVAL, grid_at, lower_outline, reac
 use crate::video::synthesize::skin_colour::SkinColour;
 use crate::video::synthesize::sources::Source;
 
+/// Above this v (the brows' top, MediaPipe 105 and 66 at 0.256) the mesh's texels off the skin
+/// mask are re-toned only as much as they have the skin's colour: a fringe of hair over the
+/// forehead keeps its own.
+const FOREHEAD_HAIR_V: f64 = 0.25;
+
 /// What stays fixed across an anchored video.
 pub struct Anchor {
     pub side: usize,
@@ -465,8 +470,11 @@ impl Anchor {
             if let Some((field, _)) = retone {
                 // In the eye and mouth openings only what has the skin's colour is re-toned
                 // (the fitted mesh's openings take in some of the lids and lips): not the
-                // sclera, iris, teeth or mouth's dark.
-                let share = if in_canonical_opening(u, v) {
+                // sclera, iris, teeth or mouth's dark. Nor, off the skin above the brows, the
+                // hair the mesh's forehead takes in (a fringe).
+                let share = if !is_skin && v < FOREHEAD_HAIR_V {
+                    0.0
+                } else if in_canonical_opening(u, v) {
                     skin_colour.map_or(0.0, |s| s.likeness(c))
                 } else {
                     1.0
