@@ -36,8 +36,7 @@ use crate::video::synthesize::skin_colour::SkinColour;
 use crate::video::synthesize::sources::Source;
 
 /// Above this v (the brows' top, MediaPipe 105 and 66 at 0.256) the mesh's texels off the skin
-/// mask are re-toned only as much as they have the skin's colour: a fringe of hair over the
-/// forehead keeps its own.
+/// mask are not re-toned: a fringe of hair over the forehead keeps its own colour.
 const FOREHEAD_HAIR_V: f64 = 0.25;
 
 /// What stays fixed across an anchored video.
@@ -347,13 +346,14 @@ impl Anchor {
     /// to the nearest of them, so the far room stays.
     fn displacement(&self, pose: &Pose) -> Vec<[f64; 2]> {
         let r = pose.rotation();
-        let now: Vec<[f64; 2]> = self
-            .mesh
-            .positions
+        // Only the border's vertices move the picture: (where each is now, where it was).
+        let border: Vec<([f64; 2], [f64; 2])> = OVAL
             .iter()
-            .map(|&p| {
-                let q = self.camera.project(pose.apply(&r, p), self.side);
-                [q.x, q.y]
+            .map(|&i| {
+                let q = self
+                    .camera
+                    .project(pose.apply(&r, self.mesh.positions[i]), self.side);
+                ([q.x, q.y], self.rest_xy[i])
             })
             .collect();
         let step = self.side as f64 / (GRID - 1) as f64;
@@ -364,7 +364,7 @@ impl Anchor {
             for gx in 0..GRID {
                 let g = [gx as f64 * step, gy as f64 * step];
                 let (mut acc, mut wsum, mut dmin) = ([0.0; 2], 0.0, f64::MAX);
-                for (a, b) in OVAL.iter().map(|&i| (&now[i], &self.rest_xy[i])) {
+                for (a, b) in &border {
                     let d2 = (g[0] - a[0]).powi(2) + (g[1] - a[1]).powi(2);
                     dmin = dmin.min(d2);
                     let w = 1.0 / (d2 + soft).powi(2);
