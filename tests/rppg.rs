@@ -45,7 +45,7 @@ fn train_cfg(dir: &Path, epochs: usize) -> PathBuf {
     let p = dir.join(format!("rppg{epochs}.toml"));
     std::fs::write(
         &p,
-        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\n"),
+        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\nspectral_weight = 0.5\n"),
     )
     .unwrap();
     p
@@ -76,6 +76,12 @@ fn training_resumes_to_the_uninterrupted_run_and_evaluate_scores_each_group() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let metrics = std::fs::read_to_string(full.join("metrics.csv")).unwrap();
     assert_eq!(metrics.lines().count(), 3, "{metrics}");
+    // The objective and, apart, its Pearson and spectral terms, all finite.
+    for row in metrics.lines().skip(1) {
+        let f: Vec<f64> = row.split(',').map(|v| v.parse().unwrap()).collect();
+        assert!(f.len() == 7 && f.iter().all(|v| v.is_finite()), "{row}");
+        assert!((f[2] - (f[5] + 0.5 * f[6])).abs() < 1e-5, "{row}");
+    }
     assert!(full.join("best/model.bpk").is_file() && full.join("checkpoint/optim.bpk").is_file());
     // One epoch, then --resume with the two-epoch config saved in the run.
     let part = tmp.path().join("part");

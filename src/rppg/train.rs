@@ -23,6 +23,7 @@ use crate::io::{write_atomic, write_json};
 use crate::rppg::data::{Chunk, PrepConfig, cached_chunks, video_dirs};
 use crate::rppg::loss::neg_pearson;
 use crate::rppg::net::{ModelKind, RppgNet};
+use crate::rppg::spectral::{Spectral, Target};
 
 /// `configs/rppg.toml`: the embedded default.
 pub const DEFAULT_CONFIG: &str = include_str!("../../configs/rppg.toml");
@@ -51,6 +52,9 @@ pub struct TrainSettings {
     /// The last `final_epochs` epochs run at `final_lr` (a step decay; 0: none).
     pub final_epochs: usize,
     pub final_lr: f64,
+    /// The spectral loss's weight beside the negative Pearson loss (`rppg::spectral`: −ln of the
+    /// share of the prediction's power at the chunk's HR; 0: Pearson alone).
+    pub spectral_weight: f64,
 }
 
 impl TrainSettings {
@@ -72,6 +76,7 @@ impl Default for TrainSettings {
             lr: 1e-3,
             final_epochs: 0,
             final_lr: 1e-4,
+            spectral_weight: 0.0,
         }
     }
 }
@@ -92,6 +97,12 @@ impl RppgConfig {
                     "epochs ≥ 1, batch_size ≥ 1, 0 < lr < 1, 0 < final_lr < 1, got {}, {}, {}, {}",
                     t.epochs, t.batch_size, t.lr, t.final_lr
                 ),
+            ));
+        }
+        if !(t.spectral_weight.is_finite() && (0.0..=100.0).contains(&t.spectral_weight)) {
+            return Err(Error::invalid(
+                "train.spectral_weight",
+                format!("0..=100, got {}", t.spectral_weight),
             ));
         }
         if t.final_epochs >= t.epochs && t.final_epochs > 0 {
@@ -169,7 +180,7 @@ struct State {
     rows: Vec<String>,
 }
 
-const HEADER: &str = "epoch,train_loss,val_loss,steps,seconds";
+const HEADER: &str = "epoch,train_loss,val_loss,steps,seconds,val_pearson,val_spectral";
 
 /// A batch of chunks as the network's input [B, 3, T, S, S] and labels [B, T].
 pub fn batch(chunks: &[&Chunk], cfg: &PrepConfig, device: &Device) -> (Tensor<5>, Tensor<2>) {
@@ -186,29 +197,78 @@ pub fn batch(chunks: &[&Chunk], cfg: &PrepConfig, device: &Device) -> (Tensor<5>
     (input, label)
 }
 
-/// The mean negative Pearson loss of `model` over `chunks` (inference mode).
-pub fn val_loss(model: &RppgNet, chunks: &[Chunk], cfg: &RppgConfig, device: &Device) -> f64 {
-    if chunks.is_empty() {
-        return f64::NAN;
-    }
-    let m = model.valid();
-    let (mut sum, mut n) = (0.0, 0usize);
-    for b in chunks.chunks(cfg.train.batch_size) {
-        let refs: Vec<&Chunk> = b.iter().collect();
-        let (x, y) = batch(&refs, &cfg.data, device);
-        sum += crate::decoder::to_vec(neg_pearson(m.forward(x), y))[0] as f64 * b.len() as f64;
-        n += b.len();
-    }
-    sum / n as f64
+/// A validation pass's losses: the objective (Pearson + weight × spectral), and its two terms.
+#[derive(Debug, Clone, Copy)]
+pub struct ValLoss {
+    pub objective: f64,
+    pub pearson: f64,
+    pub spectral: f64,
 }
 
-/// Load every chunk of `dirs` (through the cache).
-pub fn load_chunks(dirs: &[PathBuf], cache: &Path, cfg: &PrepConfig) -> Result<Vec<Chunk>> {
-    let mut all = Vec::new();
-    for d in dirs {
-        all.extend(cached_chunks(d, cache, cfg)?.0);
+/// The mean losses of `model` over `chunks` (inference mode); NaN where there are none.
+pub fn val_loss(
+    model: &RppgNet,
+    chunks: &[Chunk],
+    targets: &[Option<Target>],
+    cfg: &RppgConfig,
+    device: &Device,
+) -> ValLoss {
+    if chunks.is_empty() {
+        return ValLoss {
+            objective: f64::NAN,
+            pearson: f64::NAN,
+            spectral: f64::NAN,
+        };
     }
-    Ok(all)
+    let m = model.valid();
+    let sp = Spectral::new(cfg.data.chunk, device);
+    let (mut pe, mut spe, mut n) = (0.0, 0.0, 0usize);
+    for (b, t) in chunks
+        .chunks(cfg.train.batch_size)
+        .zip(targets.chunks(cfg.train.batch_size))
+    {
+        let refs: Vec<&Chunk> = b.iter().collect();
+        let (x, y) = batch(&refs, &cfg.data, device);
+        let pred = m.forward(x);
+        let k = b.len() as f64;
+        pe += crate::decoder::to_vec(neg_pearson(pred.clone(), y))[0] as f64 * k;
+        spe += crate::decoder::to_vec(sp.loss(pred, sp.weights(t, device)))[0] as f64 * k;
+        n += b.len();
+    }
+    let (pearson, spectral) = (pe / n as f64, spe / n as f64);
+    ValLoss {
+        objective: pearson + cfg.train.spectral_weight * spectral,
+        pearson,
+        spectral,
+    }
+}
+
+/// Load every chunk of `dirs` (through the cache), with the frame rate of the video each
+/// came from.
+pub fn load_chunks(
+    dirs: &[PathBuf],
+    cache: &Path,
+    cfg: &PrepConfig,
+) -> Result<(Vec<Chunk>, Vec<f64>)> {
+    let (mut all, mut fps) = (Vec::new(), Vec::new());
+    for d in dirs {
+        let cs = cached_chunks(d, cache, cfg)?.0;
+        fps.extend(std::iter::repeat_n(
+            crate::rppg::data::load_fps(d),
+            cs.len(),
+        ));
+        all.extend(cs);
+    }
+    Ok((all, fps))
+}
+
+/// Each chunk's spectral target, read off its label.
+pub fn targets(chunks: &[Chunk], fps: &[f64]) -> Vec<Option<Target>> {
+    chunks
+        .iter()
+        .zip(fps)
+        .map(|(c, &f)| Target::of_label(&c.label, f))
+        .collect()
 }
 
 /// The model's record bytes: the inner network's record, so a PhysNet checkpoint reads the
@@ -256,8 +316,8 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
     if train_dirs.is_empty() {
         return Err(Error::invalid("--data", "at least one training video"));
     }
-    let train_chunks = load_chunks(&train_dirs, &opts.cache, &cfg.data)?;
-    let val_chunks = load_chunks(&val_dirs, &opts.cache, &cfg.data)?;
+    let (train_chunks, train_fps) = load_chunks(&train_dirs, &opts.cache, &cfg.data)?;
+    let (val_chunks, val_fps) = load_chunks(&val_dirs, &opts.cache, &cfg.data)?;
     if train_chunks
         .iter()
         .chain(&val_chunks)
@@ -300,6 +360,14 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         (RppgNet::new(cfg.model, &device), optim, State::default())
     };
     let inner = device.clone().inner();
+    let weight = cfg.train.spectral_weight;
+    let spectral = (weight > 0.0).then(|| Spectral::new(cfg.data.chunk, &device));
+    let train_targets = if weight > 0.0 {
+        targets(&train_chunks, &train_fps)
+    } else {
+        Vec::new()
+    };
+    let val_targets = targets(&val_chunks, &val_fps);
     let steps_per_epoch = train_chunks.len().div_ceil(cfg.train.batch_size);
     let bar = crate::progress::bar(
         ((cfg.train.epochs.saturating_sub(state.epoch)) * steps_per_epoch) as u64,
@@ -314,7 +382,12 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         for b in order.chunks(cfg.train.batch_size) {
             let refs: Vec<&Chunk> = b.iter().map(|&i| &train_chunks[i]).collect();
             let (x, y) = batch(&refs, &cfg.data, &device);
-            let loss = neg_pearson(model.forward(x), y);
+            let pred = model.forward(x);
+            let mut loss = neg_pearson(pred.clone(), y);
+            if let Some(sp) = &spectral {
+                let t: Vec<Option<Target>> = b.iter().map(|&i| train_targets[i]).collect();
+                loss = loss + sp.loss(pred, sp.weights(&t, &device)).mul_scalar(weight);
+            }
             let l = crate::decoder::to_vec(loss.clone())[0] as f64;
             if !l.is_finite() {
                 return Err(Error::Diverged(format!(
@@ -328,7 +401,8 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
             bar.inc(1);
         }
         let train_loss = sum / train_chunks.len() as f64;
-        let vl = val_loss(&model, &val_chunks, cfg, &inner);
+        let v = val_loss(&model, &val_chunks, &val_targets, cfg, &inner);
+        let vl = v.objective;
         let ck = opts.out.join("checkpoint");
         let mb = model_bytes(&model)?;
         write_atomic(&ck.join("model.bpk"), &mb)?;
@@ -346,8 +420,10 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         }
         state.epoch = epoch;
         state.rows.push(format!(
-            "{epoch},{train_loss:.6},{vl:.6},{steps_per_epoch},{:.1}",
-            t0.elapsed().as_secs_f64()
+            "{epoch},{train_loss:.6},{vl:.6},{steps_per_epoch},{:.1},{:.6},{:.6}",
+            t0.elapsed().as_secs_f64(),
+            v.pearson,
+            v.spectral
         ));
         let csv = std::iter::once(HEADER.to_string())
             .chain(state.rows.iter().cloned())
@@ -384,6 +460,19 @@ mod tests {
         let bad = "seed = 1\n[train]\nepochs = 3\nfinal_epochs = 3\n";
         let e = RppgConfig::from_toml(bad, Path::new("x.toml")).unwrap_err();
         assert!(e.to_string().contains("final_epochs"), "{e}");
+        for w in ["-0.5", "nan", "1e3"] {
+            let bad = format!("seed = 1\n[train]\nspectral_weight = {w}\n");
+            let e = RppgConfig::from_toml(&bad, Path::new("x.toml")).unwrap_err();
+            assert!(e.to_string().contains("train.spectral_weight"), "{w}: {e}");
+        }
+        let ok = "seed = 1\n[train]\nspectral_weight = 0.5\n";
+        assert_eq!(
+            RppgConfig::from_toml(ok, Path::new("x.toml"))
+                .unwrap()
+                .train
+                .spectral_weight,
+            0.5
+        );
     }
 
     #[test]
