@@ -39,6 +39,20 @@ use crate::video::synthesize::sources::Source;
 /// mask are not re-toned: a fringe of hair over the forehead keeps its own colour.
 const FOREHEAD_HAIR_V: f64 = 0.25;
 
+/// How much of a re-tone a mesh texel at (u, v) takes: none off the skin above the brows (a
+/// fringe of hair the forehead takes in), `likeness` (how like the photo's skin its colour
+/// is) in the eye and mouth openings, all of it elsewhere, skin or not (the mask's holes,
+/// brows and nostrils darken with the face).
+fn retone_share(is_skin: bool, u: f64, v: f64, likeness: impl FnOnce() -> f64) -> f64 {
+    if !is_skin && v < FOREHEAD_HAIR_V {
+        0.0
+    } else if in_canonical_opening(u, v) {
+        likeness()
+    } else {
+        1.0
+    }
+}
+
 /// What stays fixed across an anchored video.
 pub struct Anchor {
     pub side: usize,
@@ -472,13 +486,8 @@ impl Anchor {
                 // (the fitted mesh's openings take in some of the lids and lips): not the
                 // sclera, iris, teeth or mouth's dark. Nor, off the skin above the brows, the
                 // hair the mesh's forehead takes in (a fringe).
-                let share = if !is_skin && v < FOREHEAD_HAIR_V {
-                    0.0
-                } else if in_canonical_opening(u, v) {
-                    skin_colour.map_or(0.0, |s| s.likeness(c))
-                } else {
-                    1.0
-                };
+                let share =
+                    retone_share(is_skin, u, v, || skin_colour.map_or(0.0, |s| s.likeness(c)));
                 if share > 0.0 {
                     let r = field_at(field, source.size, u, v);
                     for ch in 0..3 {
@@ -513,6 +522,27 @@ impl Anchor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fringe_keeps_its_colour_and_the_openings_take_only_skin_coloured_pixels() {
+        // Off the skin mask above the brows (hair over the forehead): no re-tone, whatever
+        // its colour; on the skin there, all of it.
+        for u in [0.3, 0.5, 0.7] {
+            assert_eq!(retone_share(false, u, 0.1, || 1.0), 0.0);
+            assert_eq!(retone_share(false, u, FOREHEAD_HAIR_V - 1e-3, || 1.0), 0.0);
+            assert_eq!(retone_share(true, u, 0.1, || 0.0), 1.0);
+        }
+        // Below the brows, off the skin but outside the openings (the mask's holes, the
+        // brows' polygon): all of it.
+        assert_eq!(retone_share(false, 0.5, 0.75, || 0.0), 1.0);
+        // In an eye or mouth opening, skin or not: the colour's likeness.
+        use crate::render::mesh::{CANONICAL_EYES, CANONICAL_MOUTH_OPENING};
+        for (u, v, _, _) in CANONICAL_EYES.into_iter().chain([CANONICAL_MOUTH_OPENING]) {
+            assert!(in_canonical_opening(u, v));
+            assert_eq!(retone_share(false, u, v, || 0.37), 0.37, "{u} {v}");
+            assert_eq!(retone_share(true, u, v, || 0.37), 0.37, "{u} {v}");
+        }
+    }
 
     #[test]
     fn the_picture_off_the_mesh_moves_as_the_border_beside_it() {
