@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, write_json};
+use crate::rppg::augment;
 use crate::rppg::data::{Chunk, PrepConfig, cached_chunks, video_dirs};
 use crate::rppg::loss::neg_pearson;
 use crate::rppg::net::{ModelKind, RppgNet};
@@ -55,6 +56,11 @@ pub struct TrainSettings {
     /// The spectral loss's weight beside the negative Pearson loss (`rppg::spectral`: −ln of the
     /// share of the prediction's power at the chunk's HR; 0: Pearson alone).
     pub spectral_weight: f64,
+    /// The share of training chunks replayed faster or slower each epoch (`rppg::augment`), so
+    /// their heart rates fall evenly in `speed_hr_bpm` (0: none).
+    pub speed_share: f64,
+    /// The band, BPM, that replayed chunks' heart rates are drawn from.
+    pub speed_hr_bpm: [f64; 2],
 }
 
 impl TrainSettings {
@@ -77,6 +83,8 @@ impl Default for TrainSettings {
             final_epochs: 0,
             final_lr: 1e-4,
             spectral_weight: 0.0,
+            speed_share: 0.0,
+            speed_hr_bpm: [40.0, 160.0],
         }
     }
 }
@@ -103,6 +111,19 @@ impl RppgConfig {
             return Err(Error::invalid(
                 "train.spectral_weight",
                 format!("0..=100, got {}", t.spectral_weight),
+            ));
+        }
+        if !(t.speed_share.is_finite() && (0.0..=1.0).contains(&t.speed_share)) {
+            return Err(Error::invalid(
+                "train.speed_share",
+                format!("0..=1, got {}", t.speed_share),
+            ));
+        }
+        let [lo, hi] = t.speed_hr_bpm;
+        if !(lo.is_finite() && hi.is_finite() && 30.0 <= lo && lo < hi && hi <= 240.0) {
+            return Err(Error::invalid(
+                "train.speed_hr_bpm",
+                format!("[low, high] with 30 ≤ low < high ≤ 240 BPM, got [{lo}, {hi}]"),
             ));
         }
         if t.final_epochs >= t.epochs && t.final_epochs > 0 {
@@ -243,23 +264,30 @@ pub fn val_loss(
     }
 }
 
-/// Load every chunk of `dirs` (through the cache), with the frame rate of the video each
-/// came from.
-pub fn load_chunks(
-    dirs: &[PathBuf],
-    cache: &Path,
-    cfg: &PrepConfig,
-) -> Result<(Vec<Chunk>, Vec<f64>)> {
-    let (mut all, mut fps) = (Vec::new(), Vec::new());
-    for d in dirs {
+/// Every chunk of some videos, with the frame rate and the index of the video each came from.
+pub struct Loaded {
+    pub chunks: Vec<Chunk>,
+    pub fps: Vec<f64>,
+    pub video: Vec<usize>,
+}
+
+/// Load every chunk of `dirs` (through the cache), each video's in order.
+pub fn load_chunks(dirs: &[PathBuf], cache: &Path, cfg: &PrepConfig) -> Result<Loaded> {
+    let mut out = Loaded {
+        chunks: Vec::new(),
+        fps: Vec::new(),
+        video: Vec::new(),
+    };
+    for (v, d) in dirs.iter().enumerate() {
         let cs = cached_chunks(d, cache, cfg)?.0;
-        fps.extend(std::iter::repeat_n(
+        out.fps.extend(std::iter::repeat_n(
             crate::rppg::data::load_fps(d),
             cs.len(),
         ));
-        all.extend(cs);
+        out.video.extend(std::iter::repeat_n(v, cs.len()));
+        out.chunks.extend(cs);
     }
-    Ok((all, fps))
+    Ok(out)
 }
 
 /// Each chunk's spectral target, read off its label.
@@ -316,11 +344,13 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
     if train_dirs.is_empty() {
         return Err(Error::invalid("--data", "at least one training video"));
     }
-    let (train_chunks, train_fps) = load_chunks(&train_dirs, &opts.cache, &cfg.data)?;
-    let (val_chunks, val_fps) = load_chunks(&val_dirs, &opts.cache, &cfg.data)?;
+    let train = load_chunks(&train_dirs, &opts.cache, &cfg.data)?;
+    let (train_chunks, train_fps) = (&train.chunks, &train.fps);
+    let val = load_chunks(&val_dirs, &opts.cache, &cfg.data)?;
+    let (val_chunks, val_fps) = (&val.chunks, &val.fps);
     if train_chunks
         .iter()
-        .chain(&val_chunks)
+        .chain(val_chunks)
         .any(|c| c.input.iter().any(|v| !v.is_finite()))
     {
         return Err(Error::invalid(
@@ -363,11 +393,26 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
     let weight = cfg.train.spectral_weight;
     let spectral = (weight > 0.0).then(|| Spectral::new(cfg.data.chunk, &device));
     let train_targets = if weight > 0.0 {
-        targets(&train_chunks, &train_fps)
+        targets(train_chunks, train_fps)
     } else {
         Vec::new()
     };
-    let val_targets = targets(&val_chunks, &val_fps);
+    let val_targets = targets(val_chunks, val_fps);
+    let speed = cfg.train.speed_share;
+    let (train_hr, around): (Vec<Option<f64>>, _) = if speed > 0.0 {
+        (
+            train_chunks
+                .iter()
+                .zip(train_fps)
+                .map(|(c, &f)| crate::rppg::spectral::label_hr_bpm(&c.label, f))
+                .collect(),
+            augment::neighbours(&train.video),
+        )
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let band = (cfg.train.speed_hr_bpm[0], cfg.train.speed_hr_bpm[1]);
+    let per = cfg.data.size * cfg.data.size * 3;
     let steps_per_epoch = train_chunks.len().div_ceil(cfg.train.batch_size);
     let bar = crate::progress::bar(
         ((cfg.train.epochs.saturating_sub(state.epoch)) * steps_per_epoch) as u64,
@@ -379,13 +424,37 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         let mut order: Vec<usize> = (0..train_chunks.len()).collect();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.seed ^ epoch as u64));
         let mut sum = 0.0;
+        let mut aug_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64) << 32) ^ 0x5eed);
         for b in order.chunks(cfg.train.batch_size) {
-            let refs: Vec<&Chunk> = b.iter().map(|&i| &train_chunks[i]).collect();
+            // Some chunks replayed at another speed (their own frames and label, resampled).
+            let replayed: Vec<Option<Chunk>> = b
+                .iter()
+                .map(|&i| {
+                    if speed > 0.0 {
+                        let (c, a) = (train_chunks, &around[i]);
+                        augment::draw(c, a, i, train_hr[i], speed, band, per, &mut aug_rng)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            let refs: Vec<&Chunk> = b
+                .iter()
+                .zip(&replayed)
+                .map(|(&i, r)| r.as_ref().unwrap_or(&train_chunks[i]))
+                .collect();
             let (x, y) = batch(&refs, &cfg.data, &device);
             let pred = model.forward(x);
             let mut loss = neg_pearson(pred.clone(), y);
             if let Some(sp) = &spectral {
-                let t: Vec<Option<Target>> = b.iter().map(|&i| train_targets[i]).collect();
+                let t: Vec<Option<Target>> = b
+                    .iter()
+                    .zip(&replayed)
+                    .map(|(&i, r)| match r {
+                        Some(c) => Target::of_label(&c.label, train_fps[i]),
+                        None => train_targets[i],
+                    })
+                    .collect();
                 loss = loss + sp.loss(pred, sp.weights(&t, &device)).mul_scalar(weight);
             }
             let l = crate::decoder::to_vec(loss.clone())[0] as f64;
@@ -401,7 +470,7 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
             bar.inc(1);
         }
         let train_loss = sum / train_chunks.len() as f64;
-        let v = val_loss(&model, &val_chunks, &val_targets, cfg, &inner);
+        let v = val_loss(&model, val_chunks, &val_targets, cfg, &inner);
         let vl = v.objective;
         let ck = opts.out.join("checkpoint");
         let mb = model_bytes(&model)?;
@@ -464,6 +533,16 @@ mod tests {
             let bad = format!("seed = 1\n[train]\nspectral_weight = {w}\n");
             let e = RppgConfig::from_toml(&bad, Path::new("x.toml")).unwrap_err();
             assert!(e.to_string().contains("train.spectral_weight"), "{w}: {e}");
+        }
+        for (field, bad) in [
+            ("train.speed_share", "speed_share = 1.5"),
+            ("train.speed_share", "speed_share = -0.1"),
+            ("train.speed_hr_bpm", "speed_hr_bpm = [160.0, 40.0]"),
+            ("train.speed_hr_bpm", "speed_hr_bpm = [10.0, 160.0]"),
+        ] {
+            let text = format!("seed = 1\n[train]\n{bad}\n");
+            let e = RppgConfig::from_toml(&text, Path::new("x.toml")).unwrap_err();
+            assert!(e.to_string().contains(field), "{bad}: {e}");
         }
         let ok = "seed = 1\n[train]\nspectral_weight = 0.5\n";
         assert_eq!(
