@@ -45,7 +45,7 @@ fn train_cfg(dir: &Path, epochs: usize) -> PathBuf {
     let p = dir.join(format!("rppg{epochs}.toml"));
     std::fs::write(
         &p,
-        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\nspectral_weight = 0.5\nspeed_share = 0.5\n"),
+        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\nspectral_weight = 0.5\nintegrated_weight = 0.25\nspeed_share = 0.5\n"),
     )
     .unwrap();
     p
@@ -79,8 +79,11 @@ fn training_resumes_to_the_uninterrupted_run_and_evaluate_scores_each_group() {
     // The objective and, apart, its Pearson and spectral terms, all finite.
     for row in metrics.lines().skip(1) {
         let f: Vec<f64> = row.split(',').map(|v| v.parse().unwrap()).collect();
-        assert!(f.len() == 7 && f.iter().all(|v| v.is_finite()), "{row}");
-        assert!((f[2] - (f[5] + 0.5 * f[6])).abs() < 1e-5, "{row}");
+        assert!(f.len() == 8 && f.iter().all(|v| v.is_finite()), "{row}");
+        assert!(
+            (f[2] - (f[5] + 0.5 * f[6] + 0.25 * f[7])).abs() < 1e-5,
+            "{row}"
+        );
     }
     assert!(full.join("best/model.bpk").is_file() && full.join("checkpoint/optim.bpk").is_file());
     // One epoch, then --resume with the two-epoch config saved in the run.

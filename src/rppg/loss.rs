@@ -2,7 +2,7 @@
 //! predicted signal and its label over the clip's frames, averaged over the batch. Scale and
 //! offset free, as an rPPG signal's are.
 
-use burn::tensor::Tensor;
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// A small floor under the variances' product: a constant prediction gives r = 0, not NaN.
 const EPS: f64 = 1e-12;
@@ -15,6 +15,37 @@ pub fn neg_pearson(pred: Tensor<2>, label: Tensor<2>) -> Tensor<1> {
     let var = (pc.clone() * pc).sum_dim(1) * (lc.clone() * lc).sum_dim(1);
     let r = cov / (var + EPS).sqrt();
     (r.neg() + 1.0).mean()
+}
+
+/// The running sum less its line, as a [T, T] matrix M (x·M for rows x): the domain the
+/// toolbox's post-processing reads a DiffNormalized prediction in (it integrates it, then
+/// detrends). 1 − r there weighs a prediction's error as the HR read will: noise at low
+/// frequencies, which the running sum amplifies by 1/f², costs what it will cost there.
+pub fn integrate_matrix(t: usize, device: &Device) -> Tensor<2> {
+    let tm = (t as f64 - 1.0) / 2.0;
+    let norm = (0..t)
+        .map(|n| (n as f64 - tm).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-12);
+    let q2: Vec<f64> = (0..t).map(|n| (n as f64 - tm) / norm).collect();
+    // y = P·L·x, L the running sum (L[s, j] = 1 for j ≤ s), P = I − q1q1ᵀ − q2q2ᵀ; rows:
+    // M = Lᵀ·P, M[j, s] = Σ_{r ≥ j} P[r, s].
+    let p = |r: usize, c: usize| (r == c) as u8 as f64 - 1.0 / t as f64 - q2[r] * q2[c];
+    let mut m = vec![0.0f32; t * t];
+    for c in 0..t {
+        let mut acc = 0.0;
+        for j in (0..t).rev() {
+            acc += p(j, c);
+            m[j * t + c] = acc as f32;
+        }
+    }
+    Tensor::<2>::from_data(TensorData::new(m, [t, t]), device)
+}
+
+/// 1 − r between the running sums (less their lines) of predictions and labels [B, T].
+pub fn neg_pearson_integrated(pred: Tensor<2>, label: Tensor<2>, m: &Tensor<2>) -> Tensor<1> {
+    neg_pearson(pred.matmul(m.clone()), label.matmul(m.clone()))
 }
 
 /// The f64 reference: 1 − r of two signals.
@@ -47,7 +78,53 @@ pub fn neg_pearson_grad_ref(x: &[f64], y: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::{Device, TensorData};
+
+    #[test]
+    fn the_integrated_loss_is_the_pearson_loss_of_the_detrended_running_sums() {
+        let device = Device::flex();
+        let (x, y) = signals();
+        let line_less = |v: &[f64]| -> Vec<f64> {
+            let mut s = 0.0;
+            let c: Vec<f64> = v
+                .iter()
+                .map(|a| {
+                    s += a;
+                    s
+                })
+                .collect();
+            let n = c.len() as f64;
+            let tm = (n - 1.0) / 2.0;
+            let cm = c.iter().sum::<f64>() / n;
+            let (mut stc, mut stt) = (0.0, 0.0);
+            for (i, a) in c.iter().enumerate() {
+                stc += (i as f64 - tm) * (a - cm);
+                stt += (i as f64 - tm).powi(2);
+            }
+            c.iter()
+                .enumerate()
+                .map(|(i, a)| a - cm - stc / stt * (i as f64 - tm))
+                .collect()
+        };
+        let want = neg_pearson_ref(&line_less(&x), &line_less(&y));
+        let t = |v: &[f64]| {
+            Tensor::<2>::from_data(
+                TensorData::new(
+                    v.iter().map(|&a| a as f32).collect::<Vec<f32>>(),
+                    [1, v.len()],
+                ),
+                &device,
+            )
+        };
+        let m = integrate_matrix(x.len(), &device);
+        let got = crate::decoder::to_vec(neg_pearson_integrated(t(&x), t(&y), &m))[0] as f64;
+        assert!((got - want).abs() < 1e-4, "{got} {want}");
+        // A constant added to the prediction (a ramp once summed) changes nothing.
+        let shifted: Vec<f64> = x.iter().map(|a| a + 0.7).collect();
+        let got2 = crate::decoder::to_vec(neg_pearson_integrated(t(&shifted), t(&y), &m))[0] as f64;
+        assert!((got2 - want).abs() < 1e-4, "{got2} {want}");
+        // And it differs from the loss on the signals themselves.
+        assert!((want - neg_pearson_ref(&x, &y)).abs() > 1e-3);
+    }
 
     fn signals() -> (Vec<f64>, Vec<f64>) {
         let x: Vec<f64> = (0..64)

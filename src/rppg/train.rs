@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::store::ModuleRecord;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -20,121 +20,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, write_json};
-use crate::rppg::augment;
 use crate::rppg::data::{Chunk, PrepConfig, cached_chunks, video_dirs};
-use crate::rppg::loss::neg_pearson;
 use crate::rppg::net::{ModelKind, RppgNet};
-use crate::rppg::spectral::{Spectral, Target};
+use crate::rppg::objective::{Extras, targets, val_loss};
 
-/// `configs/rppg.toml`: the embedded default.
-pub const DEFAULT_CONFIG: &str = include_str!("../../configs/rppg.toml");
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RppgConfig {
-    pub seed: u64,
-    /// The network: `physnet` (the default) or `prn`.
-    #[serde(default)]
-    pub model: ModelKind,
-    #[serde(default)]
-    pub data: PrepConfig,
-    #[serde(default)]
-    pub train: TrainSettings,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrainSettings {
-    pub epochs: usize,
-    pub batch_size: usize,
-    /// Adam's learning rate (the seed's 1e-4; 1e-3 left the loss's first plateau sooner here,
-    /// `RPPG.md`).
-    pub lr: f64,
-    /// The last `final_epochs` epochs run at `final_lr` (a step decay; 0: none).
-    pub final_epochs: usize,
-    pub final_lr: f64,
-    /// The spectral loss's weight beside the negative Pearson loss (`rppg::spectral`: −ln of the
-    /// share of the prediction's power at the chunk's HR; 0: Pearson alone).
-    pub spectral_weight: f64,
-    /// The share of training chunks replayed faster or slower each epoch (`rppg::augment`), so
-    /// their heart rates fall evenly in `speed_hr_bpm` (0: none).
-    pub speed_share: f64,
-    /// The band, BPM, that replayed chunks' heart rates are drawn from.
-    pub speed_hr_bpm: [f64; 2],
-}
-
-impl TrainSettings {
-    /// The learning rate of epoch `epoch` (1-based).
-    pub fn lr_at(&self, epoch: usize) -> f64 {
-        if epoch + self.final_epochs > self.epochs {
-            self.final_lr
-        } else {
-            self.lr
-        }
-    }
-}
-
-impl Default for TrainSettings {
-    fn default() -> Self {
-        Self {
-            epochs: 10,
-            batch_size: 4,
-            lr: 1e-3,
-            final_epochs: 0,
-            final_lr: 1e-4,
-            spectral_weight: 0.0,
-            speed_share: 0.0,
-            speed_hr_bpm: [40.0, 160.0],
-        }
-    }
-}
-
-impl RppgConfig {
-    pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
-        let c: Self = toml::from_str(text).map_err(|e| Error::Config {
-            path: origin.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        c.data.validate()?;
-        let t = &c.train;
-        let rate = |r: f64| r.is_finite() && r > 0.0 && r < 1.0;
-        if t.epochs == 0 || t.batch_size == 0 || !rate(t.lr) || !rate(t.final_lr) {
-            return Err(Error::invalid(
-                "train",
-                format!(
-                    "epochs ≥ 1, batch_size ≥ 1, 0 < lr < 1, 0 < final_lr < 1, got {}, {}, {}, {}",
-                    t.epochs, t.batch_size, t.lr, t.final_lr
-                ),
-            ));
-        }
-        if !(t.spectral_weight.is_finite() && (0.0..=100.0).contains(&t.spectral_weight)) {
-            return Err(Error::invalid(
-                "train.spectral_weight",
-                format!("0..=100, got {}", t.spectral_weight),
-            ));
-        }
-        if !(t.speed_share.is_finite() && (0.0..=1.0).contains(&t.speed_share)) {
-            return Err(Error::invalid(
-                "train.speed_share",
-                format!("0..=1, got {}", t.speed_share),
-            ));
-        }
-        let [lo, hi] = t.speed_hr_bpm;
-        if !(lo.is_finite() && hi.is_finite() && 30.0 <= lo && lo < hi && hi <= 240.0) {
-            return Err(Error::invalid(
-                "train.speed_hr_bpm",
-                format!("[low, high] with 30 ≤ low < high ≤ 240 BPM, got [{lo}, {hi}]"),
-            ));
-        }
-        if t.final_epochs >= t.epochs && t.final_epochs > 0 {
-            return Err(Error::invalid(
-                "train.final_epochs",
-                format!("fewer than epochs ({}), got {}", t.epochs, t.final_epochs),
-            ));
-        }
-        Ok(c)
-    }
-}
+pub use crate::rppg::config::{DEFAULT_CONFIG, RppgConfig, TrainSettings};
+pub use crate::rppg::objective::batch;
 
 /// Which videos of `dir` train and which validate.
 pub fn split_videos(dir: &Path, want: &[&str]) -> Result<Vec<PathBuf>> {
@@ -201,68 +92,8 @@ struct State {
     rows: Vec<String>,
 }
 
-const HEADER: &str = "epoch,train_loss,val_loss,steps,seconds,val_pearson,val_spectral";
-
-/// A batch of chunks as the network's input [B, 3, T, S, S] and labels [B, T].
-pub fn batch(chunks: &[&Chunk], cfg: &PrepConfig, device: &Device) -> (Tensor<5>, Tensor<2>) {
-    let (t, s) = (cfg.chunk, cfg.size);
-    let mut x = Vec::with_capacity(chunks.len() * t * s * s * 3);
-    let mut y = Vec::with_capacity(chunks.len() * t);
-    for c in chunks {
-        x.extend_from_slice(&c.input);
-        y.extend_from_slice(&c.label);
-    }
-    let input = Tensor::<5>::from_data(TensorData::new(x, [chunks.len(), t, s, s, 3]), device)
-        .permute([0, 4, 1, 2, 3]);
-    let label = Tensor::<2>::from_data(TensorData::new(y, [chunks.len(), t]), device);
-    (input, label)
-}
-
-/// A validation pass's losses: the objective (Pearson + weight × spectral), and its two terms.
-#[derive(Debug, Clone, Copy)]
-pub struct ValLoss {
-    pub objective: f64,
-    pub pearson: f64,
-    pub spectral: f64,
-}
-
-/// The mean losses of `model` over `chunks` (inference mode); NaN where there are none.
-pub fn val_loss(
-    model: &RppgNet,
-    chunks: &[Chunk],
-    targets: &[Option<Target>],
-    cfg: &RppgConfig,
-    device: &Device,
-) -> ValLoss {
-    if chunks.is_empty() {
-        return ValLoss {
-            objective: f64::NAN,
-            pearson: f64::NAN,
-            spectral: f64::NAN,
-        };
-    }
-    let m = model.valid();
-    let sp = Spectral::new(cfg.data.chunk, device);
-    let (mut pe, mut spe, mut n) = (0.0, 0.0, 0usize);
-    for (b, t) in chunks
-        .chunks(cfg.train.batch_size)
-        .zip(targets.chunks(cfg.train.batch_size))
-    {
-        let refs: Vec<&Chunk> = b.iter().collect();
-        let (x, y) = batch(&refs, &cfg.data, device);
-        let pred = m.forward(x);
-        let k = b.len() as f64;
-        pe += crate::decoder::to_vec(neg_pearson(pred.clone(), y))[0] as f64 * k;
-        spe += crate::decoder::to_vec(sp.loss(pred, sp.weights(t, device)))[0] as f64 * k;
-        n += b.len();
-    }
-    let (pearson, spectral) = (pe / n as f64, spe / n as f64);
-    ValLoss {
-        objective: pearson + cfg.train.spectral_weight * spectral,
-        pearson,
-        spectral,
-    }
-}
+const HEADER: &str =
+    "epoch,train_loss,val_loss,steps,seconds,val_pearson,val_spectral,val_integrated";
 
 /// Every chunk of some videos, with the frame rate and the index of the video each came from.
 pub struct Loaded {
@@ -288,15 +119,6 @@ pub fn load_chunks(dirs: &[PathBuf], cache: &Path, cfg: &PrepConfig) -> Result<L
         out.chunks.extend(cs);
     }
     Ok(out)
-}
-
-/// Each chunk's spectral target, read off its label.
-pub fn targets(chunks: &[Chunk], fps: &[f64]) -> Vec<Option<Target>> {
-    chunks
-        .iter()
-        .zip(fps)
-        .map(|(c, &f)| Target::of_label(&c.label, f))
-        .collect()
 }
 
 /// The model's record bytes: the inner network's record, so a PhysNet checkpoint reads the
@@ -345,7 +167,7 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         return Err(Error::invalid("--data", "at least one training video"));
     }
     let train = load_chunks(&train_dirs, &opts.cache, &cfg.data)?;
-    let (train_chunks, train_fps) = (&train.chunks, &train.fps);
+    let train_chunks = &train.chunks;
     let val = load_chunks(&val_dirs, &opts.cache, &cfg.data)?;
     let (val_chunks, val_fps) = (&val.chunks, &val.fps);
     if train_chunks
@@ -390,29 +212,8 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         (RppgNet::new(cfg.model, &device), optim, State::default())
     };
     let inner = device.clone().inner();
-    let weight = cfg.train.spectral_weight;
-    let spectral = (weight > 0.0).then(|| Spectral::new(cfg.data.chunk, &device));
-    let train_targets = if weight > 0.0 {
-        targets(train_chunks, train_fps)
-    } else {
-        Vec::new()
-    };
+    let extras = Extras::new(cfg, &train.chunks, &train.fps, &train.video, &device);
     let val_targets = targets(val_chunks, val_fps);
-    let speed = cfg.train.speed_share;
-    let (train_hr, around): (Vec<Option<f64>>, _) = if speed > 0.0 {
-        (
-            train_chunks
-                .iter()
-                .zip(train_fps)
-                .map(|(c, &f)| crate::rppg::spectral::label_hr_bpm(&c.label, f))
-                .collect(),
-            augment::neighbours(&train.video),
-        )
-    } else {
-        (Vec::new(), Vec::new())
-    };
-    let band = (cfg.train.speed_hr_bpm[0], cfg.train.speed_hr_bpm[1]);
-    let per = cfg.data.size * cfg.data.size * 3;
     let steps_per_epoch = train_chunks.len().div_ceil(cfg.train.batch_size);
     let bar = crate::progress::bar(
         ((cfg.train.epochs.saturating_sub(state.epoch)) * steps_per_epoch) as u64,
@@ -426,37 +227,14 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         let mut sum = 0.0;
         let mut aug_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64) << 32) ^ 0x5eed);
         for b in order.chunks(cfg.train.batch_size) {
-            // Some chunks replayed at another speed (their own frames and label, resampled).
-            let replayed: Vec<Option<Chunk>> = b
-                .iter()
-                .map(|&i| {
-                    if speed > 0.0 {
-                        let (c, a) = (train_chunks, &around[i]);
-                        augment::draw(c, a, i, train_hr[i], speed, band, per, &mut aug_rng)
-                    } else {
-                        None
-                    }
-                })
-                .collect();
+            let replayed = extras.replay(train_chunks, b, &mut aug_rng);
             let refs: Vec<&Chunk> = b
                 .iter()
                 .zip(&replayed)
                 .map(|(&i, r)| r.as_ref().unwrap_or(&train_chunks[i]))
                 .collect();
             let (x, y) = batch(&refs, &cfg.data, &device);
-            let pred = model.forward(x);
-            let mut loss = neg_pearson(pred.clone(), y);
-            if let Some(sp) = &spectral {
-                let t: Vec<Option<Target>> = b
-                    .iter()
-                    .zip(&replayed)
-                    .map(|(&i, r)| match r {
-                        Some(c) => Target::of_label(&c.label, train_fps[i]),
-                        None => train_targets[i],
-                    })
-                    .collect();
-                loss = loss + sp.loss(pred, sp.weights(&t, &device)).mul_scalar(weight);
-            }
+            let loss = extras.loss(model.forward(x), y, b, &replayed, &device);
             let l = crate::decoder::to_vec(loss.clone())[0] as f64;
             if !l.is_finite() {
                 return Err(Error::Diverged(format!(
@@ -489,10 +267,11 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
         }
         state.epoch = epoch;
         state.rows.push(format!(
-            "{epoch},{train_loss:.6},{vl:.6},{steps_per_epoch},{:.1},{:.6},{:.6}",
+            "{epoch},{train_loss:.6},{vl:.6},{steps_per_epoch},{:.1},{:.6},{:.6},{:.6}",
             t0.elapsed().as_secs_f64(),
             v.pearson,
-            v.spectral
+            v.spectral,
+            v.integrated
         ));
         let csv = std::iter::once(HEADER.to_string())
             .chain(state.rows.iter().cloned())
@@ -513,6 +292,7 @@ pub fn train(opts: &TrainOptions) -> Result<serde_json::Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rppg::loss::neg_pearson;
 
     #[test]
     fn the_last_epochs_run_at_the_final_rate() {
@@ -535,6 +315,7 @@ mod tests {
             assert!(e.to_string().contains("train.spectral_weight"), "{w}: {e}");
         }
         for (field, bad) in [
+            ("train.integrated_weight", "integrated_weight = -1.0"),
             ("train.speed_share", "speed_share = 1.5"),
             ("train.speed_share", "speed_share = -0.1"),
             ("train.speed_hr_bpm", "speed_hr_bpm = [160.0, 40.0]"),
