@@ -92,29 +92,10 @@ mod tests {
                     s
                 })
                 .collect();
-            let n = c.len() as f64;
-            let tm = (n - 1.0) / 2.0;
-            let cm = c.iter().sum::<f64>() / n;
-            let (mut stc, mut stt) = (0.0, 0.0);
-            for (i, a) in c.iter().enumerate() {
-                stc += (i as f64 - tm) * (a - cm);
-                stt += (i as f64 - tm).powi(2);
-            }
-            c.iter()
-                .enumerate()
-                .map(|(i, a)| a - cm - stc / stt * (i as f64 - tm))
-                .collect()
+            crate::rppg::spectral::detrend_linear(&c)
         };
         let want = neg_pearson_ref(&line_less(&x), &line_less(&y));
-        let t = |v: &[f64]| {
-            Tensor::<2>::from_data(
-                TensorData::new(
-                    v.iter().map(|&a| a as f32).collect::<Vec<f32>>(),
-                    [1, v.len()],
-                ),
-                &device,
-            )
-        };
+        let t = |v: &[f64]| row(v, &device);
         let m = integrate_matrix(x.len(), &device);
         let got = crate::decoder::to_vec(neg_pearson_integrated(t(&x), t(&y), &m))[0] as f64;
         assert!((got - want).abs() < 1e-4, "{got} {want}");
@@ -124,6 +105,12 @@ mod tests {
         assert!((got2 - want).abs() < 1e-4, "{got2} {want}");
         // And it differs from the loss on the signals themselves.
         assert!((want - neg_pearson_ref(&x, &y)).abs() > 1e-3);
+    }
+
+    /// A [1, T] tensor of `v`.
+    fn row(v: &[f64], device: &Device) -> Tensor<2> {
+        let data: Vec<f32> = v.iter().map(|&a| a as f32).collect();
+        Tensor::<2>::from_data(TensorData::new(data, [1, v.len()]), device)
     }
 
     fn signals() -> (Vec<f64>, Vec<f64>) {
@@ -140,15 +127,7 @@ mod tests {
     fn the_loss_and_its_gradient_match_the_closed_form() {
         let device = Device::flex().autodiff();
         let (x, y) = signals();
-        let t = |v: &[f64]| {
-            Tensor::<2>::from_data(
-                TensorData::new(
-                    v.iter().map(|&a| a as f32).collect::<Vec<f32>>(),
-                    [1, v.len()],
-                ),
-                &device,
-            )
-        };
+        let t = |v: &[f64]| row(v, &device);
         let px = t(&x).require_grad();
         let loss = neg_pearson(px.clone(), t(&y));
         let got = crate::decoder::to_vec(loss.clone())[0];

@@ -46,7 +46,7 @@ fn hann(t: usize) -> Vec<f64> {
 }
 
 /// `x` less its least-squares line.
-fn detrend_linear(x: &[f64]) -> Vec<f64> {
+pub fn detrend_linear(x: &[f64]) -> Vec<f64> {
     let n = x.len() as f64;
     let tm = (n - 1.0) / 2.0;
     let xm = x.iter().sum::<f64>() / n;
