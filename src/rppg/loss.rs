@@ -22,6 +22,12 @@ pub fn neg_pearson(pred: Tensor<2>, label: Tensor<2>) -> Tensor<1> {
 /// detrends). 1 − r there weighs a prediction's error as the HR read will: noise at low
 /// frequencies, which the running sum amplifies by 1/f², costs what it will cost there.
 pub fn integrate_matrix(t: usize, device: &Device) -> Tensor<2> {
+    let m: Vec<f32> = integrate_f64(t).iter().map(|&v| v as f32).collect();
+    Tensor::<2>::from_data(TensorData::new(m, [t, t]), device)
+}
+
+/// [`integrate_matrix`] in f64, row-major [T, T].
+pub fn integrate_f64(t: usize) -> Vec<f64> {
     let tm = (t as f64 - 1.0) / 2.0;
     let norm = (0..t)
         .map(|n| (n as f64 - tm).powi(2))
@@ -32,15 +38,47 @@ pub fn integrate_matrix(t: usize, device: &Device) -> Tensor<2> {
     // y = P·L·x, L the running sum (L[s, j] = 1 for j ≤ s), P = I − q1q1ᵀ − q2q2ᵀ; rows:
     // M = Lᵀ·P, M[j, s] = Σ_{r ≥ j} P[r, s].
     let p = |r: usize, c: usize| (r == c) as u8 as f64 - 1.0 / t as f64 - q2[r] * q2[c];
-    let mut m = vec![0.0f32; t * t];
+    let mut m = vec![0.0f64; t * t];
     for c in 0..t {
         let mut acc = 0.0;
         for j in (0..t).rev() {
             acc += p(j, c);
-            m[j * t + c] = acc as f32;
+            m[j * t + c] = acc;
         }
     }
-    Tensor::<2>::from_data(TensorData::new(m, [t, t]), device)
+    m
+}
+
+/// A DiffNormalized signal's running sum less its least-squares line (the f64 reference of
+/// [`integrate_matrix`]).
+pub fn integrated_ref(x: &[f64]) -> Vec<f64> {
+    let mut s = 0.0;
+    let sums: Vec<f64> = x
+        .iter()
+        .map(|v| {
+            s += v;
+            s
+        })
+        .collect();
+    detrend_linear(&sums)
+}
+
+/// `x` less its least-squares line.
+fn detrend_linear(x: &[f64]) -> Vec<f64> {
+    let n = x.len() as f64;
+    let tm = (n - 1.0) / 2.0;
+    let xm = x.iter().sum::<f64>() / n;
+    let (mut stx, mut stt) = (0.0, 0.0);
+    for (i, v) in x.iter().enumerate() {
+        let d = i as f64 - tm;
+        stx += d * (v - xm);
+        stt += d * d;
+    }
+    let slope = if stt > 0.0 { stx / stt } else { 0.0 };
+    x.iter()
+        .enumerate()
+        .map(|(i, v)| v - xm - slope * (i as f64 - tm))
+        .collect()
 }
 
 /// 1 − r between the running sums (less their lines) of predictions and labels [B, T].
@@ -83,17 +121,7 @@ mod tests {
     fn the_integrated_loss_is_the_pearson_loss_of_the_detrended_running_sums() {
         let device = Device::flex();
         let (x, y) = signals();
-        let line_less = |v: &[f64]| -> Vec<f64> {
-            let mut s = 0.0;
-            let c: Vec<f64> = v
-                .iter()
-                .map(|a| {
-                    s += a;
-                    s
-                })
-                .collect();
-            crate::rppg::spectral::detrend_linear(&c)
-        };
+        let line_less = integrated_ref;
         let want = neg_pearson_ref(&line_less(&x), &line_less(&y));
         let t = |v: &[f64]| row(v, &device);
         let m = integrate_matrix(x.len(), &device);

@@ -45,39 +45,12 @@ fn hann(t: usize) -> Vec<f64> {
         .collect()
 }
 
-/// `x` less its least-squares line.
-pub fn detrend_linear(x: &[f64]) -> Vec<f64> {
-    let n = x.len() as f64;
-    let tm = (n - 1.0) / 2.0;
-    let xm = x.iter().sum::<f64>() / n;
-    let (mut stx, mut stt) = (0.0, 0.0);
-    for (i, v) in x.iter().enumerate() {
-        let d = i as f64 - tm;
-        stx += d * (v - xm);
-        stt += d * d;
-    }
-    let slope = if stt > 0.0 { stx / stt } else { 0.0 };
-    x.iter()
-        .enumerate()
-        .map(|(i, v)| v - xm - slope * (i as f64 - tm))
-        .collect()
-}
-
 /// The power of a DiffNormalized chunk at `freqs` (cycles per frame): its running sum, less
 /// its line, Hann-windowed, then |DFT|² at each frequency. The f64 reference of [`Spectral`].
 pub fn power_ref(x: &[f64], freqs: &[f64]) -> Vec<f64> {
-    let mut s = 0.0;
-    let integrated: Vec<f64> = x
+    let y: Vec<f64> = crate::rppg::loss::integrated_ref(x)
         .iter()
-        .map(|v| {
-            s += v;
-            s
-        })
-        .collect();
-    let w = hann(x.len());
-    let y: Vec<f64> = detrend_linear(&integrated)
-        .iter()
-        .zip(&w)
+        .zip(hann(x.len()))
         .map(|(a, b)| a * b)
         .collect();
     freqs
@@ -179,28 +152,22 @@ impl Spectral {
     /// sum less its line: M = Lᵀ·P·H·C, L the running sum, P the projection off {1, n}, H the
     /// Hann window, C the cosines (and S the sines).
     pub fn new(t: usize, device: &Device) -> Self {
-        let f = grid();
-        let w = hann(t);
-        let tm = (t as f64 - 1.0) / 2.0;
-        let q1 = 1.0 / (t as f64).sqrt();
-        let norm = (0..t).map(|n| (n as f64 - tm).powi(2)).sum::<f64>().sqrt();
-        let q2: Vec<f64> = (0..t).map(|n| (n as f64 - tm) / norm.max(1e-12)).collect();
+        let (f, w) = (grid(), hann(t));
+        let lp = crate::rppg::loss::integrate_f64(t);
+        // M[j, k] = Σ_s (Lᵀ·P)[j, s] · H[s] · trig(2π f_k s).
         let make = |trig: fn(f64) -> f64| -> Vec<f32> {
+            let hc: Vec<f64> = (0..t)
+                .flat_map(|s| {
+                    let ws = w[s];
+                    f.iter()
+                        .map(move |fk| ws * trig(std::f64::consts::TAU * fk * s as f64))
+                })
+                .collect();
             let mut m = vec![0.0f32; t * f.len()];
-            for (k, fk) in f.iter().enumerate() {
-                // A = H·C for this column; B = P·A; M = Lᵀ·B (a running sum from the end).
-                let a: Vec<f64> = (0..t)
-                    .map(|n| w[n] * trig(std::f64::consts::TAU * fk * n as f64))
-                    .collect();
-                let (d1, d2) = (
-                    a.iter().sum::<f64>() * q1,
-                    a.iter().zip(&q2).map(|(x, y)| x * y).sum::<f64>(),
-                );
-                let b: Vec<f64> = (0..t).map(|n| a[n] - d1 * q1 - d2 * q2[n]).collect();
-                let mut acc = 0.0;
-                for n in (0..t).rev() {
-                    acc += b[n];
-                    m[n * f.len() + k] = acc as f32;
+            for j in 0..t {
+                for k in 0..f.len() {
+                    let v: f64 = (0..t).map(|s| lp[j * t + s] * hc[s * f.len() + k]).sum();
+                    m[j * f.len() + k] = v as f32;
                 }
             }
             m

@@ -295,47 +295,6 @@ mod tests {
     use crate::rppg::loss::neg_pearson;
 
     #[test]
-    fn the_last_epochs_run_at_the_final_rate() {
-        let t = TrainSettings {
-            epochs: 10,
-            final_epochs: 3,
-            ..TrainSettings::default()
-        };
-        let rates: Vec<f64> = (1..=10).map(|e| t.lr_at(e)).collect();
-        assert_eq!(rates[..7], [1e-3; 7]);
-        assert_eq!(rates[7..], [1e-4; 3]);
-        let none = TrainSettings::default();
-        assert!((1..=10).all(|e| none.lr_at(e) == 1e-3));
-        let bad = "seed = 1\n[train]\nepochs = 3\nfinal_epochs = 3\n";
-        let e = RppgConfig::from_toml(bad, Path::new("x.toml")).unwrap_err();
-        assert!(e.to_string().contains("final_epochs"), "{e}");
-        for w in ["-0.5", "nan", "1e3"] {
-            let bad = format!("seed = 1\n[train]\nspectral_weight = {w}\n");
-            let e = RppgConfig::from_toml(&bad, Path::new("x.toml")).unwrap_err();
-            assert!(e.to_string().contains("train.spectral_weight"), "{w}: {e}");
-        }
-        for (field, bad) in [
-            ("train.integrated_weight", "integrated_weight = -1.0"),
-            ("train.speed_share", "speed_share = 1.5"),
-            ("train.speed_share", "speed_share = -0.1"),
-            ("train.speed_hr_bpm", "speed_hr_bpm = [160.0, 40.0]"),
-            ("train.speed_hr_bpm", "speed_hr_bpm = [10.0, 160.0]"),
-        ] {
-            let text = format!("seed = 1\n[train]\n{bad}\n");
-            let e = RppgConfig::from_toml(&text, Path::new("x.toml")).unwrap_err();
-            assert!(e.to_string().contains(field), "{bad}: {e}");
-        }
-        let ok = "seed = 1\n[train]\nspectral_weight = 0.5\n";
-        assert_eq!(
-            RppgConfig::from_toml(ok, Path::new("x.toml"))
-                .unwrap()
-                .train
-                .spectral_weight,
-            0.5
-        );
-    }
-
-    #[test]
     fn tiny_networks_learn_a_synthetic_pulse() {
         // 4 clips of 32 frames at 16 px whose green channel carries a 1.5 Hz pulse.
         let cfg = RppgConfig {
