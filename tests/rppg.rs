@@ -45,7 +45,7 @@ fn train_cfg(dir: &Path, epochs: usize) -> PathBuf {
     let p = dir.join(format!("rppg{epochs}.toml"));
     std::fs::write(
         &p,
-        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\nspectral_weight = 0.5\nintegrated_weight = 0.25\nspeed_share = 0.5\n"),
+        format!("seed = 2\n[data]\nsize = 16\nchunk = 32\n[train]\nepochs = {epochs}\nbatch_size = 4\nlr = 0.003\nspectral_weight = 0.5\nintegrated_weight = 0.25\nspeed_share = 0.5\nnoise_share = 0.5\n"),
     )
     .unwrap();
     p

@@ -1,4 +1,5 @@
-//! Speed augmentation: a training chunk replayed faster or slower, frames and label together,
+//! Two augmentations of a training chunk. Speed: the chunk replayed faster or slower, frames
+//! and label together,
 //! so that the heart rates a network sees cover a band evenly whatever the recordings' own
 //! rates are. A set made from one resting recording and a few synthetic pulses has most of its
 //! chunks at 80–110 BPM and few fast pulses on dark skin; replayed, every chunk can carry any
@@ -9,9 +10,17 @@
 //! `start + n·s` (n = 0..=T) on that level, linearly interpolated, and differenced again, then
 //! scaled back to the spread of the frames it read. Consecutive chunks of a video are consecutive
 //! pieces of one sequence, so a faster replay (s > 1) reads on into the next chunk.
+//!
+//! Noise (`with_noise`): sensor noise at a level the set did not draw. A camera's noise is
+//! white in each pixel and frame; in DiffNormalized frames, `(x[t+1] − x[t]) / (x[t+1] + x[t])`,
+//! it arrives differenced, `n[t+1] − n[t]`. So the chunk gets `σ·(z[t+1] − z[t])/√2` in every
+//! pixel and channel (z standard normal, σ in units of the chunk's own spread) and is scaled
+//! back to its spread, as the video's normalisation would: the pulse's share of the frames
+//! falls as it does in a darker face or a dimmer room. The label is left as it is.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 use crate::rppg::data::Chunk;
 
@@ -123,6 +132,52 @@ pub fn draw(
     Some(Chunk {
         input: replay(&x, per, t, start, s),
         label: replay(&y, 1, t, start, s),
+    })
+}
+
+/// `input` (frames of `per` values) with differenced white noise of `sigma` × its spread
+/// added to every value, then scaled back to its spread (`sigma` 0: the chunk itself).
+pub fn with_noise(input: &[f32], per: usize, sigma: f64, rng: &mut ChaCha8Rng) -> Vec<f32> {
+    let want = spread(input);
+    if sigma <= 0.0 || per == 0 || want.is_nan() || want <= 0.0 {
+        return input.to_vec();
+    }
+    let t = input.len() / per;
+    let s = sigma * want / std::f64::consts::SQRT_2;
+    // z[0..=t] per value; frame k gets z[k+1] − z[k].
+    let mut prev: Vec<f64> = (0..per).map(|_| rng.sample(StandardNormal)).collect();
+    let mut out = Vec::with_capacity(input.len());
+    for k in 0..t {
+        for (i, p) in prev.iter_mut().enumerate() {
+            let z: f64 = rng.sample(StandardNormal);
+            out.push((input[k * per + i] as f64 + s * (z - *p)) as f32);
+            *p = z;
+        }
+    }
+    let got = spread(&out);
+    if got > 0.0 {
+        let k = (want / got) as f32;
+        out.iter_mut().for_each(|v| *v *= k);
+    }
+    out
+}
+
+/// Chunk `c` with noise (`with_noise`) at a level drawn evenly from `level`, or None when the
+/// draw (`share`) leaves it as it is.
+pub fn draw_noise(
+    c: &Chunk,
+    share: f64,
+    level: (f64, f64),
+    per: usize,
+    rng: &mut ChaCha8Rng,
+) -> Option<Chunk> {
+    if share <= 0.0 || rng.random::<f64>() >= share {
+        return None;
+    }
+    let sigma = level.0 + (level.1 - level.0) * rng.random::<f64>();
+    Some(Chunk {
+        input: with_noise(&c.input, per, sigma, rng),
+        label: c.label.clone(),
     })
 }
 
@@ -258,5 +313,67 @@ mod tests {
         .unwrap();
         let hr = crate::rppg::spectral::label_hr_bpm(&c.label, 30.0).unwrap();
         assert!((hr - 75.0).abs() < 3.0, "{hr}");
+    }
+
+    #[test]
+    fn noise_arrives_differenced_keeps_the_spread_and_buries_the_pulse_as_asked() {
+        // One "pixel" (3 values a frame) carrying a pulse, 4096 frames.
+        let (t, per) = (4096, 3);
+        let p = pulse(72.0, t);
+        let clean: Vec<f32> = (0..t)
+            .flat_map(|k| {
+                let d = (p[k + 1] - p[k]) as f32;
+                [d, 0.5 * d, 0.25 * d]
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        assert_eq!(with_noise(&clean, per, 0.0, &mut rng), clean);
+        let r = |a: &[f32], b: &[f32]| {
+            let (ma, mb) = (
+                a.iter().map(|&v| v as f64).sum::<f64>() / a.len() as f64,
+                b.iter().map(|&v| v as f64).sum::<f64>() / b.len() as f64,
+            );
+            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+            for (&x, &y) in a.iter().zip(b) {
+                let (x, y) = (x as f64 - ma, y as f64 - mb);
+                ab += x * y;
+                aa += x * x;
+                bb += y * y;
+            }
+            ab / (aa * bb).sqrt()
+        };
+        for sigma in [0.5, 2.0] {
+            let noisy = with_noise(&clean, per, sigma, &mut rng);
+            assert!((spread(&noisy) / spread(&clean) - 1.0).abs() < 1e-5);
+            // The noise is σ × the spread in power beside the chunk's own: r = 1/√(1 + σ²).
+            let want = 1.0 / (1.0 + sigma * sigma).sqrt();
+            let got = r(&noisy, &clean);
+            assert!(
+                (got - want).abs() < 0.03,
+                "σ {sigma}: r {got} against {want}"
+            );
+            // What was added is differenced white noise: lag-1 autocorrelation −1/2.
+            // What was added, less the chunk at the scale it was given back (least squares).
+            let dot = |a: &[f32], b: &[f32]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(&x, &y)| x as f64 * y as f64)
+                    .sum::<f64>()
+            };
+            let k = (dot(&noisy, &clean) / dot(&clean, &clean)) as f32;
+            let added: Vec<f32> = noisy.iter().zip(&clean).map(|(&n, &c)| n - c * k).collect();
+            let first: Vec<f32> = added.iter().step_by(per).copied().collect();
+            let lag = r(&first[1..], &first[..first.len() - 1]);
+            assert!((lag + 0.5).abs() < 0.05, "lag-1 autocorrelation {lag}");
+        }
+        // The draw keeps the label and leaves the chunk alone at share 0.
+        let c = Chunk {
+            input: clean.clone(),
+            label: vec![1.0; t],
+        };
+        assert!(draw_noise(&c, 0.0, (0.0, 2.0), per, &mut rng).is_none());
+        let n = draw_noise(&c, 1.0, (1.0, 2.0), per, &mut rng).unwrap();
+        assert_eq!(n.label, c.label);
+        assert!(r(&n.input, &clean) < 0.75);
     }
 }

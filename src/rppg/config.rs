@@ -47,6 +47,11 @@ pub struct TrainSettings {
     pub speed_share: f64,
     /// The band, BPM, that replayed chunks' heart rates are drawn from.
     pub speed_hr_bpm: [f64; 2],
+    /// The share of training chunks given extra sensor noise each epoch (`augment::with_noise`;
+    /// 0: none).
+    pub noise_share: f64,
+    /// The noise's level, drawn evenly from this range, in units of the chunk's own spread.
+    pub noise_level: [f64; 2],
 }
 
 impl TrainSettings {
@@ -72,6 +77,8 @@ impl Default for TrainSettings {
             integrated_weight: 0.0,
             speed_share: 0.0,
             speed_hr_bpm: [40.0, 160.0],
+            noise_share: 0.0,
+            noise_level: [0.0, 2.0],
         }
     }
 }
@@ -119,6 +126,19 @@ impl RppgConfig {
                 format!("[low, high] with 30 ≤ low < high ≤ 240 BPM, got [{lo}, {hi}]"),
             ));
         }
+        if !(t.noise_share.is_finite() && (0.0..=1.0).contains(&t.noise_share)) {
+            return Err(Error::invalid(
+                "train.noise_share",
+                format!("0..=1, got {}", t.noise_share),
+            ));
+        }
+        let [lo, hi] = t.noise_level;
+        if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 10.0) {
+            return Err(Error::invalid(
+                "train.noise_level",
+                format!("[low, high] with 0 ≤ low ≤ high ≤ 10, got [{lo}, {hi}]"),
+            ));
+        }
         if t.final_epochs >= t.epochs && t.final_epochs > 0 {
             return Err(Error::invalid(
                 "train.final_epochs",
@@ -159,6 +179,9 @@ mod tests {
             ("train.speed_share", "speed_share = -0.1"),
             ("train.speed_hr_bpm", "speed_hr_bpm = [160.0, 40.0]"),
             ("train.speed_hr_bpm", "speed_hr_bpm = [10.0, 160.0]"),
+            ("train.noise_share", "noise_share = 2.0"),
+            ("train.noise_level", "noise_level = [1.0, 0.5]"),
+            ("train.noise_level", "noise_level = [0.0, 50.0]"),
         ] {
             let text = format!("seed = 1\n[train]\n{bad}\n");
             let e = RppgConfig::from_toml(&text, Path::new("x.toml")).unwrap_err();

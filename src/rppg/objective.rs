@@ -144,8 +144,8 @@ impl Extras {
         }
     }
 
-    /// The batch's chunks replayed at another speed (their own frames and label, resampled),
-    /// where the draw says; None keeps a chunk as it is.
+    /// The batch's chunks replayed at another speed (their own frames and label, resampled)
+    /// and given extra sensor noise, where the draws say; None keeps a chunk as it is.
     pub fn replay(
         &self,
         chunks: &[Chunk],
@@ -154,14 +154,20 @@ impl Extras {
     ) -> Vec<Option<Chunk>> {
         let t = &self.cfg;
         let band = (t.speed_hr_bpm[0], t.speed_hr_bpm[1]);
+        let level = (t.noise_level[0], t.noise_level[1]);
         b.iter()
             .map(|&i| {
-                (t.speed_share > 0.0)
+                let sped = (t.speed_share > 0.0)
                     .then(|| {
                         let (a, hr) = (&self.around[i], self.hr[i]);
                         augment::draw(chunks, a, i, hr, t.speed_share, band, self.per, rng)
                     })
-                    .flatten()
+                    .flatten();
+                if t.noise_share <= 0.0 {
+                    return sped;
+                }
+                let c = sped.as_ref().unwrap_or(&chunks[i]);
+                augment::draw_noise(c, t.noise_share, level, self.per, rng).or(sped)
             })
             .collect()
     }
