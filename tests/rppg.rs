@@ -220,6 +220,106 @@ fn pulse_reads_with_the_trained_network(run: &Path, video: &Path) {
     assert!(worst < 1e-5, "reader against the training chunks: {worst}");
 }
 
+/// A video filmed at 60 fps, in the UBFC layout (whose only record of its rate is vid.avi's
+/// header), is read by a network trained at 30 fps at 30 fps: its label's HR is its pulse's,
+/// where taken for 30 fps it would read half (every pulse here is 100–140 BPM).
+#[test]
+fn a_video_at_another_frame_rate_is_read_at_the_networks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path());
+    let run = tmp.path().join("run");
+    let o = train(&ds, &run, &train_cfg(tmp.path(), 1), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = tmp.path().join("ds60.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 6\nfps = 60.0\nseconds = 8.0\nsize = 32\nlayouts = [\"ubfc\"]\n[identities]\nsimulated = 2\n[skin]\ntypes = [\"II\", \"V\"]\nper_identity = 1\n[split]\ntrain = 0.0\nval = 0.0\n[ppg]\nhr_bpm = [100.0, 140.0]\nsynthetic_share = 1.0\n",
+    )
+    .unwrap();
+    let ds60 = tmp.path().join("ds60");
+    bin()
+        .args(["dataset", "--config", cfg.to_str().unwrap()])
+        .args(["--out", ds60.to_str().unwrap()])
+        .assert()
+        .success();
+    // As UBFC-rPPG's own folders are: no meta.json.
+    for k in 1..=2 {
+        std::fs::remove_file(ds60.join(format!("ubfc/subject{k}/meta.json"))).unwrap();
+    }
+    let cache = tmp.path().join("cache");
+    let o = bin()
+        .args(["rppg", "evaluate", "--checkpoint", run.to_str().unwrap()])
+        .args(["--data", ds60.to_str().unwrap(), "--split", "all"])
+        .args(["--cache", cache.to_str().unwrap(), "--baselines"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let videos = r["videos"].as_array().unwrap();
+    assert_eq!(videos.len(), 2);
+    for v in videos {
+        let dir = PathBuf::from(v["video"].as_str().unwrap());
+        let gt = std::fs::read_to_string(dir.join("ground_truth.txt")).unwrap();
+        let hr: f64 = gt
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((100.0..=140.0).contains(&hr), "{hr}");
+        // The periodogram's bins are 7 BPM apart on these 7.5 s (224 frames at 30 fps).
+        let label = v["hr_label_bpm"].as_f64().unwrap();
+        assert!((label - hr).abs() < 8.0, "label {label} against {hr}");
+        let pos = v["pos"]["hr_label_bpm"].as_f64().unwrap();
+        assert!((pos - hr).abs() < 8.0, "POS's label {pos} against {hr}");
+        assert_eq!(
+            (v["source_fps"].as_f64(), v["fps"].as_f64()),
+            (Some(60.0), Some(30.0))
+        );
+    }
+    // The cache records both rates.
+    let done: Vec<_> = walk(&cache)
+        .into_iter()
+        .filter(|p| p.ends_with("done.json"))
+        .collect();
+    assert_eq!(done.len(), 2);
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&done[0]).unwrap()).unwrap();
+    assert_eq!(
+        (d["source_fps"].as_f64(), d["fps"].as_f64()),
+        (Some(60.0), Some(30.0))
+    );
+    // `pulse` takes the AVI's rate from its header, reads it with the network at 30 fps and
+    // scores it at 60.
+    let avi = PathBuf::from(videos[0]["video"].as_str().unwrap()).join("vid.avi");
+    let o = bin()
+        .args(["pulse", "--video", avi.to_str().unwrap()])
+        .args(["--method", "physnet", "--checkpoint", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(p["fps"], 60.0);
+    assert_eq!(p["methods"][0]["method"], "physnet");
+    assert!(p["methods"][0]["clip_hr_bpm"].as_f64().unwrap().is_finite());
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
 #[test]
 fn bad_input_exits_2_naming_what_is_wrong_and_leaves_nothing() {
     let tmp = tempfile::tempdir().unwrap();

@@ -369,8 +369,10 @@ pub struct SynthesizeArgs {
 pub struct PulseArgs {
     #[arg(long)]
     pub video: PathBuf,
-    #[arg(long, default_value_t = 30.0)]
-    pub fps: f64,
+    /// The video's frame rate (default: a folder's meta.json `fps` or `vid.avi` header, an
+    /// AVI file's header, else 30).
+    #[arg(long)]
+    pub fps: Option<f64>,
     /// Skin mask PNG (default: mask.png beside the video, else non-black pixels).
     #[arg(long)]
     pub mask: Option<PathBuf>,

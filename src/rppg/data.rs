@@ -27,6 +27,9 @@ pub struct PrepConfig {
     pub chunk: usize,
     /// The face box's enlargement (1.5: the toolbox's; the seed enlarged 60 % each way).
     pub box_coef: f64,
+    /// The frame rate the network reads: a video filmed at another (beyond 1 %) is resampled
+    /// to it, frames and PPG (`rate`).
+    pub fps: f64,
 }
 
 impl Default for PrepConfig {
@@ -35,12 +38,19 @@ impl Default for PrepConfig {
             size: 36,
             chunk: 128,
             box_coef: 1.5,
+            fps: crate::rppg::rate::DEFAULT_FPS,
         }
     }
 }
 
 impl PrepConfig {
     pub fn validate(&self) -> Result<()> {
+        if !(self.fps.is_finite() && (5.0..=240.0).contains(&self.fps)) {
+            return Err(Error::invalid(
+                "data.fps",
+                format!("5..=240 frames/s, got {}", self.fps),
+            ));
+        }
         if !(16..=256).contains(&self.size) {
             return Err(Error::invalid(
                 "data.size",
@@ -63,9 +73,15 @@ impl PrepConfig {
     }
 
     /// The cache folder's name: every setting that changes a chunk.
+    /// The cache folder's name: the settings, the rate only where it is not 30 fps.
     pub fn cache_name(&self) -> String {
+        let rate = if self.fps == crate::rppg::rate::DEFAULT_FPS {
+            String::new()
+        } else {
+            format!("_fps{}", self.fps)
+        };
         format!(
-            "size{}_chunk{}_box{}_seetaface_diffnorm",
+            "size{}_chunk{}_box{}{rate}_seetaface_diffnorm",
             self.size, self.chunk, self.box_coef
         )
     }
@@ -195,15 +211,6 @@ fn read_ppg(dir: &Path) -> Result<Vec<f64>> {
         .collect()
 }
 
-/// A video folder's frame rate: its meta.json's `fps`, else 30 (UBFC-rPPG's).
-pub fn load_fps(dir: &Path) -> f64 {
-    std::fs::read_to_string(dir.join("meta.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|m| m.get("fps").and_then(|v| v.as_f64()))
-        .unwrap_or(30.0)
-}
-
 /// Load a video folder.
 pub fn load_video(dir: &Path) -> Result<Video> {
     let name = dir
@@ -213,7 +220,7 @@ pub fn load_video(dir: &Path) -> Result<Video> {
     let meta: Option<serde_json::Value> = std::fs::read_to_string(dir.join("meta.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    let fps = load_fps(dir);
+    let fps = crate::rppg::rate::source_fps(dir);
     let skin_type = meta.as_ref().and_then(|m| {
         m.get("skin_type_edit")
             .and_then(|e| e.get("skin_type"))
@@ -533,7 +540,12 @@ pub fn cached_chunks(
         }
         return Ok((out, skin));
     }
-    let v = load_video(dir)?;
+    let mut v = load_video(dir)?;
+    let source_fps = v.fps;
+    let per = v.width * v.height * 3;
+    if crate::rppg::rate::to_rate(&mut v.frames, &mut v.ppg, per, v.fps, cfg.fps) {
+        v.fps = cfg.fps;
+    }
     let (cs, face_box, face_from) = chunks_and_box(&v, cfg)?;
     std::fs::create_dir_all(&root).map_err(|e| Error::io(&root, e))?;
     let s = cfg.size;
@@ -565,6 +577,8 @@ pub fn cached_chunks(
             "settings": cfg,
             "face_box": face_box,
             "face_from": face_from,
+            "fps": v.fps,
+            "source_fps": source_fps,
         }),
     )?;
     Ok((cs, v.skin_type))

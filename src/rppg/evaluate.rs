@@ -22,6 +22,9 @@ pub struct VideoRow {
     /// The video's true mean HR where it is ours (`meta.json`'s `dataset.draw.mean_hr_bpm`:
     /// the harmonic estimator on the PPG it was rendered with), else none.
     pub hr_true_bpm: Option<f64>,
+    /// The rate the video was filmed at, and the one the network read it at (`rppg::rate`).
+    pub source_fps: f64,
+    pub fps: f64,
     #[serde(flatten)]
     pub hr: VideoHr,
     /// POS and CHROM on the same frames (the skin's mean colour per frame), through the same
@@ -53,7 +56,8 @@ pub struct MethodMetrics {
 }
 
 /// The model `source` names: a trained run (its `best/model.bpk` and `config.toml`), or an
-/// rPPG-Toolbox PhysNet `.pth` (preprocessed as the toolbox trained it: 72 px, chunks of 128).
+/// rPPG-Toolbox PhysNet `.pth` (preprocessed as the toolbox trained it: 72 px, chunks of 128,
+/// 30 fps).
 pub fn open_model(
     source: &Path,
     device: &Device,
@@ -66,6 +70,7 @@ pub fn open_model(
                 size: 72,
                 chunk: 128,
                 box_coef: 1.5,
+                fps: crate::rppg::rate::DEFAULT_FPS, // the toolbox's FS for PURE and UBFC-rPPG
             },
             train: Default::default(),
         };
@@ -87,15 +92,28 @@ pub fn open_model(
 
 /// A classical method on the video's first `frames` frames, post-processed as the network's
 /// output is (its raw trace: no integration), against the raw PPG.
+/// POS or CHROM on a video's skin colour per frame, over its first `frames` frames at `fps`,
+/// the rate the network read it at (a video filmed at `src` is resampled to it, as the
+/// network's input was, so that all go through the post-processing at one rate).
 fn baseline(
     dir: &Path,
     frames: usize,
-    fps: f64,
+    (src, fps): (f64, f64),
     method: crate::video::pulse::Method,
 ) -> Result<VideoHr> {
+    use crate::rppg::rate;
     let mask = dir.join("mask.png");
-    let rgb = crate::video::trace::mean_rgb(dir, mask.is_file().then_some(mask.as_path()))?;
-    let ppg = crate::rppg::data::load_video_ppg(dir)?;
+    let mut rgb = crate::video::trace::mean_rgb(dir, mask.is_file().then_some(mask.as_path()))?;
+    let mut ppg = crate::rppg::data::load_video_ppg(dir)?;
+    if !rate::same(src, fps) {
+        let at = rate::taps(rgb.len().min(ppg.len()), src, fps);
+        let flat: Vec<f64> = rgb.iter().flatten().copied().collect();
+        rgb = rate::resample_f64(&flat, 3, &at)
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        ppg = rate::resample_f64(&ppg, 1, &at);
+    }
     let n = frames.min(rgb.len()).min(ppg.len());
     let tr = crate::video::pulse::trace(&rgb[..n], fps, method);
     per_video(&tr, &ppg[..n], fps, false)
@@ -159,18 +177,23 @@ pub fn evaluate(
             );
             label.extend(b.iter().flat_map(|c| c.label.iter().map(|&v| v as f64)));
         }
-        let fps = crate::rppg::data::load_fps(&d);
+        let (src, fps) = (
+            crate::rppg::rate::source_fps(&d),
+            crate::rppg::rate::network_fps(&d, cfg.data.fps),
+        );
         let (pos, chrom) = if baselines {
             use crate::video::pulse::Method;
             (
-                Some(baseline(&d, pred.len(), fps, Method::Pos)?),
-                Some(baseline(&d, pred.len(), fps, Method::Chrom)?),
+                Some(baseline(&d, pred.len(), (src, fps), Method::Pos)?),
+                Some(baseline(&d, pred.len(), (src, fps), Method::Chrom)?),
             )
         } else {
             (None, None)
         };
         rows.push(VideoRow {
             hr_true_bpm: true_hr(&d),
+            source_fps: src,
+            fps,
             skin_type: skin,
             group: skin.map(crate::simulate::fitzpatrick_group),
             hr: per_video(&pred, &label, fps, true)?,

@@ -5,7 +5,8 @@
 //! The video is prepared as for training and evaluation (the first frame's skin mask's box
 //! × `box_coef`, area-resized, DiffNormalized, whole chunks), and the network's DiffNormalized
 //! pulse is integrated and detrended as rPPG-Toolbox's post-processing does; `pulse` then
-//! band-passes and scores it as it does POS, CHROM and GREEN.
+//! band-passes and scores it as it does POS, CHROM and GREEN. A video at another frame rate
+//! than the network's is read at the network's (`rate`).
 
 use std::path::Path;
 
@@ -15,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::rppg::data::{Chunk, mask_box, network_input};
 use crate::rppg::net::RppgNet;
 use crate::rppg::post::{DETREND_LAMBDA, detrend};
+use crate::rppg::rate;
 use crate::rppg::train::{RppgConfig, batch};
 use crate::video::trace::Frames;
 
@@ -83,15 +85,50 @@ impl crate::video::pulse::PulseNetwork for PhysNetReader {
         self.model.kind().name().into()
     }
 
-    fn trace(&self, video: &Frames, _fps: f64) -> Result<Vec<f64>> {
-        let diff = self.predict(video)?;
-        let pulse: Vec<f64> = diff
+    /// The pulse at the video's frames. A video filmed at another rate than the network reads
+    /// (`[data] fps`, beyond 1 %) is resampled to it first (`rate::taps`), and the pulse
+    /// sampled back at the video's frame times.
+    fn trace(&self, video: &Frames, fps: f64) -> Result<Vec<f64>> {
+        let want = self.cfg.data.fps;
+        let integrated = |v: &Frames| -> Result<Vec<f64>> {
+            let pulse: Vec<f64> = self
+                .predict(v)?
+                .iter()
+                .scan(0.0, |acc, v| {
+                    *acc += v;
+                    Some(*acc)
+                })
+                .collect();
+            Ok(detrend(&pulse, DETREND_LAMBDA))
+        };
+        if rate::same(fps, want) {
+            return integrated(video);
+        }
+        let n = video.frames.len();
+        let frames = rate::taps(n, fps, want)
             .iter()
-            .scan(0.0, |acc, v| {
-                *acc += v;
-                Some(*acc)
+            .map(|t| {
+                let mut f = vec![0.0f32; video.frames[0].len()];
+                for &(i, w) in t {
+                    f.iter_mut()
+                        .zip(&video.frames[i])
+                        .for_each(|(a, &v)| *a += w as f32 * v);
+                }
+                f
             })
             .collect();
-        Ok(detrend(&pulse, DETREND_LAMBDA))
+        let at_rate = Frames {
+            width: video.width,
+            height: video.height,
+            frames,
+            masks: vec![video.mask(0).to_vec()],
+            mask_origin: video.mask_origin.clone(),
+        };
+        let pulse = integrated(&at_rate)?;
+        Ok(rate::resample_f64(
+            &pulse,
+            1,
+            &rate::taps(pulse.len(), want, fps),
+        ))
     }
 }

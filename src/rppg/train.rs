@@ -112,7 +112,7 @@ pub fn load_chunks(dirs: &[PathBuf], cache: &Path, cfg: &PrepConfig) -> Result<L
     for (v, d) in dirs.iter().enumerate() {
         let cs = cached_chunks(d, cache, cfg)?.0;
         out.fps.extend(std::iter::repeat_n(
-            crate::rppg::data::load_fps(d),
+            crate::rppg::rate::network_fps(d, cfg.fps),
             cs.len(),
         ));
         out.video.extend(std::iter::repeat_n(v, cs.len()));
@@ -303,7 +303,7 @@ mod tests {
             data: PrepConfig {
                 size: 16,
                 chunk: 32,
-                box_coef: 1.5,
+                ..PrepConfig::default()
             },
             train: TrainSettings {
                 epochs: 1,

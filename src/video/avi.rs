@@ -377,6 +377,57 @@ impl AviReader<'_> {
 }
 
 /// `NNdb` (uncompressed) or `NNdc` (compressed) video data chunks.
+/// The frame rate an AVI's header gives its first video stream: `dwRate / dwScale` of its
+/// `strh`, else 10⁶ / `dwMicroSecPerFrame` of `avih`; None where the header holds neither.
+/// Reads only the file's first MiB (the `hdrl` list comes first).
+pub fn frame_rate(path: &Path) -> Result<Option<f64>> {
+    use std::io::Read;
+    let mut b = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(1 << 20).read_to_end(&mut b))
+        .map_err(|e| Error::io(path, e))?;
+    if b.len() < 12 || &b[..4] != b"RIFF" || &b[8..12] != b"AVI " {
+        return Err(Error::input(path, "an AVI (no RIFF AVI header)"));
+    }
+    let u32_at = |at: usize| {
+        b.get(at..at + 4)
+            .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+    };
+    let (mut stream, mut avih) = (None, None);
+    // Depth-first over the lists that hold the headers; stops at `movi`.
+    let mut stack = vec![(12usize, b.len())];
+    while let Some((mut at, end)) = stack.pop() {
+        while at + 8 <= end {
+            let (id, Some(size)) = (&b[at..at + 4], u32_at(at + 4)) else {
+                break;
+            };
+            let (data, size) = (at + 8, size as usize);
+            match id {
+                b"LIST"
+                    if b.get(data..data + 4)
+                        .is_some_and(|t| t == b"hdrl" || t == b"strl") =>
+                {
+                    stack.push((data + size + (size & 1), end));
+                    stack.push((data + 4, (data + size).min(end)));
+                    break;
+                }
+                b"avih" => avih = u32_at(data).filter(|&us| us > 0),
+                b"strh" if stream.is_none() && b.get(data..data + 4) == Some(b"vids") => {
+                    if let (Some(scale), Some(rate)) = (u32_at(data + 20), u32_at(data + 24))
+                        && scale > 0
+                        && rate > 0
+                    {
+                        stream = Some(rate as f64 / scale as f64);
+                    }
+                }
+                _ => {}
+            }
+            at = data + size + (size & 1);
+        }
+    }
+    Ok(stream.or(avih.map(|us| 1e6 / us as f64)))
+}
+
 fn is_frame(id: &[u8; 4]) -> bool {
     id[0].is_ascii_digit() && id[1].is_ascii_digit() && (&id[2..] == b"db" || &id[2..] == b"dc")
 }
@@ -399,6 +450,20 @@ mod tests {
         let (w2, h2, back) = read_avi(&p).unwrap();
         assert_eq!((w2, h2), (w, h));
         assert_eq!(back, rgb);
+        assert_eq!(frame_rate(&p).unwrap(), Some(30.0));
+        for fps in [25.0, 59.94, 12.5] {
+            write_avi(&p, &rgb, w, h, fps).unwrap();
+            let got = frame_rate(&p).unwrap().unwrap();
+            assert!((got - fps).abs() < 1e-6, "{fps}: {got}");
+        }
+        // Without a stream rate, the main header's frame period.
+        let mut b = avi_bytes(&rgb, w, h, 25.0).unwrap();
+        let strh = find(&b, b"strh");
+        b[strh + 8 + 24..strh + 8 + 28].copy_from_slice(&0u32.to_le_bytes());
+        std::fs::write(&p, &b).unwrap();
+        assert!((frame_rate(&p).unwrap().unwrap() - 25.0).abs() < 1e-6);
+        std::fs::write(&p, b"not an avi at all").unwrap();
+        assert!(frame_rate(&p).unwrap_err().to_string().contains("RIFF"));
         assert!(avi_bytes(&rgb[1..], w, h, 30.0).is_err());
         assert!(avi_bytes(&rgb, w, h, f64::NAN).is_err());
     }
