@@ -67,6 +67,15 @@ fn train(data: &Path, out: &Path, cfg: &Path, extra: &[&str]) -> std::process::O
         .unwrap()
 }
 
+/// The 6-video dataset and a PhysNet trained on it for one epoch, in `dir`.
+fn trained(dir: &Path) -> (PathBuf, PathBuf) {
+    let ds = dataset(dir);
+    let run = dir.join("run");
+    let o = train(&ds, &run, &train_cfg(dir, 1), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (ds, run)
+}
+
 #[test]
 fn training_resumes_to_the_uninterrupted_run_and_evaluate_scores_each_group() {
     let tmp = tempfile::tempdir().unwrap();
@@ -226,10 +235,7 @@ fn pulse_reads_with_the_trained_network(run: &Path, video: &Path) {
 #[test]
 fn a_video_at_another_frame_rate_is_read_at_the_networks() {
     let tmp = tempfile::tempdir().unwrap();
-    let ds = dataset(tmp.path());
-    let run = tmp.path().join("run");
-    let o = train(&ds, &run, &train_cfg(tmp.path(), 1), &[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (ds, run) = trained(tmp.path());
     let cfg = tmp.path().join("ds60.toml");
     std::fs::write(
         &cfg,
@@ -305,6 +311,85 @@ fn a_video_at_another_frame_rate_is_read_at_the_networks() {
     assert_eq!(p["fps"], 60.0);
     assert_eq!(p["methods"][0]["method"], "physnet");
     assert!(p["methods"][0]["clip_hr_bpm"].as_f64().unwrap().is_finite());
+}
+
+/// One of our videos rewritten in PURE's layout (`01-01/01-01/Image<ts>.png`, `01-01/01-01.json`
+/// with the PPG at twice the frame rate in `/FullPackage`) reads as the same video: the same
+/// label HR; a JSON without `/FullPackage` exits 2 naming the file.
+#[test]
+fn a_video_in_pures_layout_reads_as_the_same_video() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ds, run) = trained(tmp.path());
+    let ours = ds.join("videos/subject1");
+    let pure = tmp.path().join("pure");
+    let rec = pure.join("01-01");
+    std::fs::create_dir_all(rec.join("01-01")).unwrap();
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(ours.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    frames.sort();
+    for (k, f) in frames.iter().enumerate() {
+        let name = format!(
+            "Image{}.png",
+            1_401_000_000_000_000_000u64 + k as u64 * 33_333_333
+        );
+        std::fs::copy(f, rec.join("01-01").join(name)).unwrap();
+    }
+    let ppg: Vec<f64> = std::fs::read_to_string(ours.join("ppg.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    // 60 Hz: each frame's value and the midpoint to the next.
+    let wave: Vec<String> = (0..2 * ppg.len() - 1)
+        .map(|i| {
+            let v = if i % 2 == 0 {
+                ppg[i / 2]
+            } else {
+                0.5 * (ppg[i / 2] + ppg[i / 2 + 1])
+            };
+            format!(
+                "{{\"Timestamp\": {}, \"Value\": {{\"waveform\": {v}, \"o2saturation\": 98}}}}",
+                i
+            )
+        })
+        .collect();
+    let json = rec.join("01-01.json");
+    std::fs::write(
+        &json,
+        format!(
+            "{{\"/FullPackage\": [{}], \"/Image\": []}}",
+            wave.join(", ")
+        ),
+    )
+    .unwrap();
+    let evaluate = |data: &Path, cache: &str| {
+        bin()
+            .args(["rppg", "evaluate", "--checkpoint", run.to_str().unwrap()])
+            .args(["--data", data.to_str().unwrap(), "--split", "all"])
+            .args(["--cache", tmp.path().join(cache).to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let (a, b) = (evaluate(&pure, "c1"), evaluate(&ours, "c1"));
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    let label = |o: &std::process::Output| {
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(r["videos"].as_array().unwrap().len(), 1);
+        r["videos"][0]["hr_label_bpm"].as_f64().unwrap()
+    };
+    assert_eq!(label(&a), label(&b));
+    std::fs::write(&json, "{\"/Image\": []}").unwrap();
+    let o = evaluate(&pure, "c2");
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("01-01.json") && e.contains("/FullPackage"),
+        "{e}"
+    );
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {
