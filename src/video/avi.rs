@@ -178,7 +178,8 @@ pub fn write_avi(path: &Path, rgb: &[u8], width: usize, height: usize, fps: f64)
 ///
 /// It walks the RIFF tree, so it reads what this module writes and what cameras and capture
 /// tools write for the UBFC-rPPG layout: top-down or bottom-up rows (the DIB's height sign),
-/// 24- or 32-bit BGR(A), `NNdb` or `NNdc` frame chunks, `rec ` lists, zero-size chunks (a
+/// 24- or 32-bit BGR(A), `RGBA`, and planar 4:2:0 YUV (`I420`, `IYUV`, `YV12`: what OpenCV's
+/// raw writer stores), `NNdb` or `NNdc` frame chunks, `rec ` lists, zero-size chunks (a
 /// dropped frame: the previous one repeats), and OpenDML files over 1 GiB (frames continued in
 /// `RIFF AVIX` chunks). A compressed stream (MJPG, H.264, …) is refused with its fourcc and how
 /// to decode it.
@@ -224,12 +225,64 @@ struct AviFormat {
     width: usize,
     height: usize,
     bottom_up: bool,
-    bytes_per_pixel: usize,
+    pixels: Pixels,
+}
+
+/// How a frame's bytes hold its pixels.
+#[derive(Clone, Copy, PartialEq)]
+enum Pixels {
+    /// BI_RGB: BGR or BGRX, rows padded to 4 bytes, bottom-up where the height is positive.
+    Bgr(usize),
+    /// `RGBA` (what OpenCV's FFmpeg writer stores for that fourcc): R, G, B, A, top-down.
+    Rgba,
+    /// `I420` / `IYUV` (OpenCV's raw writer, fourcc 0) or `YV12`: 8-bit planar 4:2:0 YUV,
+    /// BT.601 limited range, top-down; `YV12` has V before U.
+    Yuv420 { v_first: bool },
 }
 
 impl AviFormat {
     fn row(&self) -> usize {
-        (self.width * self.bytes_per_pixel).div_ceil(4) * 4
+        match self.pixels {
+            Pixels::Bgr(b) => (self.width * b).div_ceil(4) * 4,
+            Pixels::Rgba => self.width * 4,
+            Pixels::Yuv420 { .. } => self.width,
+        }
+    }
+
+    /// One frame's bytes.
+    fn frame_bytes(&self) -> usize {
+        match self.pixels {
+            Pixels::Yuv420 { .. } => {
+                self.width * self.height + 2 * self.width.div_ceil(2) * self.height.div_ceil(2)
+            }
+            _ => self.row() * self.height,
+        }
+    }
+}
+
+/// A 4:2:0 frame (`w`×`h` Y, then the two chroma planes) as RGB, top row first: BT.601
+/// limited range, each chroma sample spread over its 2×2 pixels (within 3 of OpenCV's decode of
+/// the same file, `scripts/avi_yuv_check.py`).
+fn yuv420_rgb(px: &[u8], w: usize, h: usize, v_first: bool, out: &mut Vec<u8>) {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let (first, second) = (&px[w * h..w * h + cw * ch], &px[w * h + cw * ch..]);
+    let (u, v) = if v_first {
+        (second, first)
+    } else {
+        (first, second)
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let c = (y / 2) * cw + x / 2;
+            let l = 1.164383 * (px[y * w + x] as f64 - 16.0);
+            let (cb, cr) = (u[c] as f64 - 128.0, v[c] as f64 - 128.0);
+            let q = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+            out.extend_from_slice(&[
+                q(l + 1.596027 * cr),
+                q(l - 0.391762 * cb - 0.812968 * cr),
+                q(l + 2.017232 * cb),
+            ]);
+        }
     }
 }
 
@@ -311,16 +364,23 @@ impl AviReader<'_> {
         let height = self.u32_at(data + 8)? as i32;
         let bits = u16::from_le_bytes([self.b[data + 14], self.b[data + 15]]);
         let compression = self.u32_at(data + 16)?;
-        if compression != 0 {
-            let fourcc = self.b[data + 16..data + 20]
-                .iter()
-                .map(|&c| if c.is_ascii_graphic() { c as char } else { '?' })
-                .collect::<String>();
-            return Err(self.bad(&format!(
-                "its video is compressed ({fourcc}); decode it to PNG frames first, e.g. `ffmpeg -i vid.avi -start_number 0 frames/frame_%05d.png`, and put the PPG in ppg.csv"
-            )));
-        }
-        if !(bits == 24 || bits == 32) || width <= 0 || height == 0 {
+        let tag = &self.b[data + 16..data + 20];
+        let pixels = match tag {
+            [0, 0, 0, 0] => Pixels::Bgr(bits as usize / 8),
+            b"RGBA" if bits == 32 => Pixels::Rgba,
+            b"I420" | b"IYUV" if bits == 12 => Pixels::Yuv420 { v_first: false },
+            b"YV12" if bits == 12 => Pixels::Yuv420 { v_first: true },
+            _ => {
+                let fourcc = tag
+                    .iter()
+                    .map(|&c| if c.is_ascii_graphic() { c as char } else { '?' })
+                    .collect::<String>();
+                return Err(self.bad(&format!(
+                    "its video is compressed ({fourcc}); decode it to PNG frames first, e.g. `ffmpeg -i vid.avi -start_number 0 frames/frame_%05d.png`, and put the PPG in ppg.csv"
+                )));
+            }
+        };
+        if (compression == 0 && !(bits == 24 || bits == 32)) || width <= 0 || height == 0 {
             return Err(self.bad(&format!(
                 "24- or 32-bit frames of a positive size, got {bits}-bit {width}×{height}"
             )));
@@ -328,8 +388,9 @@ impl AviReader<'_> {
         Ok(AviFormat {
             width: width as usize,
             height: height.unsigned_abs() as usize,
-            bottom_up: height > 0,
-            bytes_per_pixel: bits as usize / 8,
+            // Only BI_RGB rows run bottom-up (a positive height); RGBA and YUV are top-down.
+            bottom_up: compression == 0 && height > 0,
+            pixels,
         })
     }
 
@@ -353,30 +414,38 @@ impl AviReader<'_> {
             }
             return Ok(());
         }
-        let row = f.row();
-        if size < row * f.height {
+        let (row, need) = (f.row(), f.frame_bytes());
+        if size < need {
             return Err(self.bad(&format!(
-                "frames of {} bytes ({}×{} at {} bits), got a chunk of {size}",
-                row * f.height,
-                f.width,
-                f.height,
-                f.bytes_per_pixel * 8
+                "frames of {need} bytes ({}×{}), got a chunk of {size}",
+                f.width, f.height
             )));
         }
-        let px = &self.b[data..data + row * f.height];
+        let px = &self.b[data..data + need];
         self.rgb.reserve(frame_rgb);
+        if let Pixels::Yuv420 { v_first } = f.pixels {
+            yuv420_rgb(px, f.width, f.height, v_first, &mut self.rgb);
+            return Ok(());
+        }
+        let (bytes, rgba) = match f.pixels {
+            Pixels::Bgr(b) => (b, false),
+            _ => (4, true),
+        };
         for y in 0..f.height {
             let src_y = if f.bottom_up { f.height - 1 - y } else { y };
-            let line = &px[src_y * row..src_y * row + f.width * f.bytes_per_pixel];
-            for p in line.chunks_exact(f.bytes_per_pixel) {
-                self.rgb.extend_from_slice(&[p[2], p[1], p[0]]);
+            let line = &px[src_y * row..src_y * row + f.width * bytes];
+            for p in line.chunks_exact(bytes) {
+                if rgba {
+                    self.rgb.extend_from_slice(&p[..3]);
+                } else {
+                    self.rgb.extend_from_slice(&[p[2], p[1], p[0]]);
+                }
             }
         }
         Ok(())
     }
 }
 
-/// `NNdb` (uncompressed) or `NNdc` (compressed) video data chunks.
 /// The frame rate an AVI's header gives its first video stream: `dwRate / dwScale` of its
 /// `strh`, else 10⁶ / `dwMicroSecPerFrame` of `avih`; None where the header holds neither.
 /// Reads only the file's first MiB (the `hdrl` list comes first).
@@ -428,6 +497,7 @@ pub fn frame_rate(path: &Path) -> Result<Option<f64>> {
     Ok(stream.or(avih.map(|us| 1e6 / us as f64)))
 }
 
+/// `NNdb` (uncompressed) or `NNdc` (compressed) video data chunks.
 fn is_frame(id: &[u8; 4]) -> bool {
     id[0].is_ascii_digit() && id[1].is_ascii_digit() && (&id[2..] == b"db" || &id[2..] == b"dc")
 }
@@ -525,5 +595,61 @@ mod tests {
         // Not an AVI at all.
         std::fs::write(&p, b"RIFF\x04\0\0\0WAVE").unwrap();
         assert!(read_avi(&p).unwrap_err().to_string().contains("RIFF"));
+    }
+
+    /// What OpenCV's FFmpeg writer stores for raw video: planar 4:2:0 YUV (fourcc 0 → `I420`,
+    /// `IYUV`; `YV12` with V first), BT.601 limited range, and `RGBA`, both top-down.
+    #[test]
+    fn reads_yuv_420_and_rgba_frames_top_down() {
+        // A 4×4 24-bit container, its header made 4×2 of another layout; one frame.
+        let mut b = avi_bytes(&[0u8; 4 * 4 * 3], 4, 4, 30.0).unwrap();
+        let strf = find(&b, b"strf") + 8;
+        let data = find(&b, b"00db") + 8;
+        b[strf + 8..strf + 12].copy_from_slice(&2i32.to_le_bytes());
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("vid.avi");
+        // Y per pixel, one chroma sample per 2×2 block: white, black, then red-ish.
+        let y = [235u8, 16, 81, 145, 235, 16, 81, 145];
+        let want = [[255u8, 255, 255], [0, 0, 0], [254, 0, 0], [255, 74, 74]];
+        for (tag, u, v) in [
+            (b"I420", [128u8, 90], [128u8, 240]),
+            (b"YV12", [128, 240], [128, 90]),
+        ] {
+            let mut f = b.clone();
+            f[strf + 14..strf + 16].copy_from_slice(&12u16.to_le_bytes());
+            f[strf + 16..strf + 20].copy_from_slice(tag);
+            f[data..data + 8].copy_from_slice(&y);
+            f[data + 8..data + 10].copy_from_slice(&u);
+            f[data + 10..data + 12].copy_from_slice(&v);
+            std::fs::write(&p, &f).unwrap();
+            let (w, h, rgb) = read_avi(&p).unwrap();
+            assert_eq!((w, h, rgb.len()), (4, 2, 24));
+            for (k, px) in rgb.chunks_exact(3).enumerate() {
+                assert_eq!(
+                    px,
+                    want[k % 4],
+                    "{} pixel {k}",
+                    String::from_utf8_lossy(tag)
+                );
+            }
+        }
+        // RGBA: R, G, B, A in order, the first row first.
+        let mut f = b.clone();
+        f[strf + 14..strf + 16].copy_from_slice(&32u16.to_le_bytes());
+        f[strf + 16..strf + 20].copy_from_slice(b"RGBA");
+        let px: Vec<u8> = (0..32u8).collect();
+        f[data..data + 32].copy_from_slice(&px);
+        std::fs::write(&p, &f).unwrap();
+        let (_, _, rgb) = read_avi(&p).unwrap();
+        let expect: Vec<u8> = px.chunks_exact(4).flat_map(|c| c[..3].to_vec()).collect();
+        assert_eq!(rgb, expect);
+        // A 4:2:0 chunk too short for its frame names the sizes.
+        let mut f = b.clone();
+        f[strf + 8..strf + 12].copy_from_slice(&40i32.to_le_bytes());
+        f[strf + 14..strf + 16].copy_from_slice(&12u16.to_le_bytes());
+        f[strf + 16..strf + 20].copy_from_slice(b"I420");
+        std::fs::write(&p, &f).unwrap();
+        let e = read_avi(&p).unwrap_err().to_string();
+        assert!(e.contains("frames of 240 bytes"), "{e}");
     }
 }
