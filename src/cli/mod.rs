@@ -273,18 +273,9 @@ fn pulse(a: PulseArgs, backend: Backend) -> Result<()> {
         }
         (_, None) => None,
     };
-    let fps = a.fps.unwrap_or_else(|| {
-        let v = &a.video;
-        let avi = v.extension().is_some_and(|e| e.eq_ignore_ascii_case("avi"));
-        if v.is_dir() {
-            crate::rppg::rate::source_fps(v)
-        } else if avi {
-            (crate::video::avi::frame_rate(v).ok().flatten())
-                .unwrap_or(crate::rppg::rate::DEFAULT_FPS)
-        } else {
-            crate::rppg::rate::DEFAULT_FPS
-        }
-    });
+    let fps = a
+        .fps
+        .unwrap_or_else(|| crate::rppg::rate::source_fps(&a.video));
     if !(fps.is_finite() && fps > 0.0) {
         return Err(Error::invalid(
             "--fps",

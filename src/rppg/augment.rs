@@ -329,18 +329,8 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         assert_eq!(with_noise(&clean, per, 0.0, &mut rng), clean);
         let r = |a: &[f32], b: &[f32]| {
-            let (ma, mb) = (
-                a.iter().map(|&v| v as f64).sum::<f64>() / a.len() as f64,
-                b.iter().map(|&v| v as f64).sum::<f64>() / b.len() as f64,
-            );
-            let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
-            for (&x, &y) in a.iter().zip(b) {
-                let (x, y) = (x as f64 - ma, y as f64 - mb);
-                ab += x * y;
-                aa += x * x;
-                bb += y * y;
-            }
-            ab / (aa * bb).sqrt()
+            let f = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+            crate::rppg::post::pearson(&f(a), &f(b))
         };
         for sigma in [0.5, 2.0] {
             let noisy = with_noise(&clean, per, sigma, &mut rng);
@@ -352,8 +342,8 @@ mod tests {
                 (got - want).abs() < 0.03,
                 "σ {sigma}: r {got} against {want}"
             );
-            // What was added is differenced white noise: lag-1 autocorrelation −1/2.
-            // What was added, less the chunk at the scale it was given back (least squares).
+            // What was added (less the chunk at the scale it was given back, by least squares)
+            // is differenced white noise: lag-1 autocorrelation −1/2.
             let dot = |a: &[f32], b: &[f32]| {
                 a.iter()
                     .zip(b)

@@ -177,10 +177,8 @@ pub fn evaluate(
             );
             label.extend(b.iter().flat_map(|c| c.label.iter().map(|&v| v as f64)));
         }
-        let (src, fps) = (
-            crate::rppg::rate::source_fps(&d),
-            crate::rppg::rate::network_fps(&d, cfg.data.fps),
-        );
+        let src = crate::rppg::rate::source_fps(&d);
+        let fps = crate::rppg::rate::read_at(src, cfg.data.fps);
         let (pos, chrom) = if baselines {
             use crate::video::pulse::Method;
             (

@@ -24,29 +24,42 @@ pub fn same(a: f64, b: f64) -> bool {
     (a / b - 1.0).abs() <= SAME_RATE
 }
 
-/// The rate a video folder was filmed at: its meta.json's `fps`, else the frame rate in its
-/// `vid.avi`'s header, else [`DEFAULT_FPS`].
-pub fn source_fps(dir: &Path) -> f64 {
-    let meta = std::fs::read_to_string(dir.join("meta.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|m| m.get("fps").and_then(|v| v.as_f64()));
-    let avi = || {
-        let p = dir.join("vid.avi");
-        p.is_file()
-            .then(|| crate::video::avi::frame_rate(&p).ok().flatten())
-            .flatten()
+/// The rate a video was filmed at: a folder's meta.json `fps`, else its `vid.avi` header's
+/// rate; an `.avi` file's header rate; else [`DEFAULT_FPS`].
+pub fn source_fps(video: &Path) -> f64 {
+    let header = |p: &Path| crate::video::avi::frame_rate(p).ok().flatten();
+    let found = if video.is_dir() {
+        std::fs::read_to_string(video.join("meta.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|m| m.get("fps").and_then(|v| v.as_f64()))
+            .or_else(|| {
+                Some(video.join("vid.avi"))
+                    .filter(|p| p.is_file())
+                    .and_then(|p| header(&p))
+            })
+    } else if video
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("avi"))
+    {
+        header(video)
+    } else {
+        None
     };
-    meta.or_else(avi)
+    found
         .filter(|f| f.is_finite() && *f > 0.0)
         .unwrap_or(DEFAULT_FPS)
 }
 
-/// The rate a video folder's chunks are at once prepared for a network reading at `want`:
-/// its own where the two are the same, else `want`.
-pub fn network_fps(dir: &Path, want: f64) -> f64 {
-    let src = source_fps(dir);
+/// The rate a video filmed at `src` is read at by a network reading at `want`: its own where
+/// the two are the same, else `want`.
+pub fn read_at(src: f64, want: f64) -> f64 {
     if same(src, want) { src } else { want }
+}
+
+/// [`read_at`] for a video folder.
+pub fn network_fps(dir: &Path, want: f64) -> f64 {
+    read_at(source_fps(dir), want)
 }
 
 /// The input frames (of `n`, filmed at `src` fps) that make output frame k at `dst` fps, and
@@ -92,17 +105,30 @@ pub fn taps(n: usize, src: f64, dst: f64) -> Vec<Vec<(usize, f64)>> {
         .collect()
 }
 
-/// `x` (frames of `per` values) at the output frames `taps` gives.
-pub fn resample_f64(x: &[f64], per: usize, taps: &[Vec<(usize, f64)>]) -> Vec<f64> {
-    let mut out = vec![0.0; taps.len() * per];
-    for (k, t) in taps.iter().enumerate() {
+/// `x` (frames of `per` values) at the output frames `taps` gives, each weighted sum turned
+/// back into a value by `back`.
+pub fn resample<T: Copy + Into<f64>>(
+    x: &[T],
+    per: usize,
+    taps: &[Vec<(usize, f64)>],
+    back: impl Fn(f64) -> T,
+) -> Vec<T> {
+    let mut out = Vec::with_capacity(taps.len() * per);
+    let mut acc = vec![0.0f64; per];
+    for t in taps {
+        acc.iter_mut().for_each(|a| *a = 0.0);
         for &(i, w) in t {
-            for c in 0..per {
-                out[k * per + c] += w * x[i * per + c];
-            }
+            let f = &x[i * per..(i + 1) * per];
+            acc.iter_mut().zip(f).for_each(|(a, &v)| *a += w * v.into());
         }
+        out.extend(acc.iter().map(|&a| back(a)));
     }
     out
+}
+
+/// [`resample`] of f64 values.
+pub fn resample_f64(x: &[f64], per: usize, taps: &[Vec<(usize, f64)>]) -> Vec<f64> {
+    resample(x, per, taps, |v| v)
 }
 
 /// A video's 8-bit frames (`per` values each) and PPG, filmed at `src` fps, at `dst` where the
@@ -113,18 +139,8 @@ pub fn to_rate(frames: &mut Vec<u8>, ppg: &mut Vec<f64>, per: usize, src: f64, d
         return false;
     }
     let at = taps((frames.len() / per).min(ppg.len()), src, dst);
-    let mut out = Vec::with_capacity(at.len() * per);
-    let mut acc = vec![0.0f64; per];
-    for t in &at {
-        acc.iter_mut().for_each(|a| *a = 0.0);
-        for &(i, w) in t {
-            let f = &frames[i * per..(i + 1) * per];
-            acc.iter_mut().zip(f).for_each(|(a, &v)| *a += w * v as f64);
-        }
-        out.extend(acc.iter().map(|&a| a.round().clamp(0.0, 255.0) as u8));
-    }
+    *frames = resample(frames, per, &at, |v| v.round().clamp(0.0, 255.0) as u8);
     *ppg = resample_f64(ppg, 1, &at);
-    *frames = out;
     true
 }
 
