@@ -343,28 +343,29 @@ fn a_video_in_pures_layout_reads_as_the_same_video() {
         .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
         .collect();
     // 60 Hz: each frame's value and the midpoint to the next.
-    let wave: Vec<String> = (0..2 * ppg.len() - 1)
-        .map(|i| {
-            let v = if i % 2 == 0 {
-                ppg[i / 2]
-            } else {
-                0.5 * (ppg[i / 2] + ppg[i / 2 + 1])
-            };
-            format!(
-                "{{\"Timestamp\": {}, \"Value\": {{\"waveform\": {v}, \"o2saturation\": 98}}}}",
-                i
-            )
-        })
-        .collect();
     let json = rec.join("01-01.json");
-    std::fs::write(
-        &json,
-        format!(
+    let write_wave = |at: &dyn Fn(usize) -> f64| {
+        let wave: Vec<String> = (0..2 * ppg.len() - 1)
+            .map(|i| {
+                format!(
+                    "{{\"Timestamp\": {i}, \"Value\": {{\"waveform\": {}, \"o2saturation\": 98}}}}",
+                    at(i)
+                )
+            })
+            .collect();
+        let text = format!(
             "{{\"/FullPackage\": [{}], \"/Image\": []}}",
             wave.join(", ")
-        ),
-    )
-    .unwrap();
+        );
+        std::fs::write(&json, text).unwrap();
+    };
+    write_wave(&|i| {
+        if i % 2 == 0 {
+            ppg[i / 2]
+        } else {
+            0.5 * (ppg[i / 2] + ppg[i / 2 + 1])
+        }
+    });
     let evaluate = |data: &Path, cache: &str| {
         bin()
             .args(["rppg", "evaluate", "--checkpoint", run.to_str().unwrap()])
@@ -382,8 +383,20 @@ fn a_video_in_pures_layout_reads_as_the_same_video() {
         r["videos"][0]["hr_label_bpm"].as_f64().unwrap()
     };
     assert_eq!(label(&a), label(&b));
+    // The recording rewritten in place, with a 150-BPM wave, is read anew, not from the cache
+    // its first reading left.
+    write_wave(&|i| (std::f64::consts::TAU * 2.5 * i as f64 / 60.0).sin());
+    let c = evaluate(&pure, "c1");
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    // (The 10-s clip's periodogram has bins of 3.5 BPM.)
+    assert!(
+        (label(&c) - 150.0).abs() < 3.6,
+        "{} then {}",
+        label(&a),
+        label(&c)
+    );
     std::fs::write(&json, "{\"/Image\": []}").unwrap();
-    let o = evaluate(&pure, "c2");
+    let o = evaluate(&pure, "c1");
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -86,6 +86,12 @@ pub enum RppgCmd {
         /// Also score POS and CHROM on the same videos through the same post-processing.
         #[arg(long)]
         baselines: bool,
+        /// How each HR (the label's too) is read off the periodogram: `peak`, the toolbox's
+        /// highest bin, or `harmonic`, the peak with the most power at itself plus its 2nd
+        /// harmonic (`pulse`'s rule), so a slow pulse whose 2nd harmonic the detrend lifts above
+        /// its fundamental is read at its rate.
+        #[arg(long, value_enum, default_value_t = crate::video::pulse::HrEstimator::Peak)]
+        hr: crate::video::pulse::HrEstimator,
     },
 }
 
@@ -157,6 +163,7 @@ pub(super) fn rppg(what: RppgCmd, backend: Backend) -> Result<()> {
             split,
             cache,
             baselines,
+            hr,
         } => {
             let cache = cache.unwrap_or_else(|| default_cache(&checkpoint));
             let r = crate::rppg::evaluate::evaluate(
@@ -165,6 +172,7 @@ pub(super) fn rppg(what: RppgCmd, backend: Backend) -> Result<()> {
                 split.name(),
                 &cache,
                 baselines,
+                hr,
                 backend,
             )?;
             eprint!("{}", crate::rppg::evaluate::markdown(&r));

@@ -320,10 +320,18 @@ pub fn cached_chunks(
         .replace(['/', '\\', ':'], "_");
     let root = cache.join(cfg.cache_name()).join(key);
     let done = root.join("done.json");
-    if done.is_file() {
+    let source = fingerprint(dir)?;
+    let cached = if done.is_file() {
         let meta: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&done).map_err(|e| Error::io(&done, e))?)
                 .map_err(|e| Error::input(&done, e.to_string()))?;
+        // Chunks of a video that has changed since (or of a cache from before fingerprints)
+        // are made again.
+        (meta.get("source") == Some(&source)).then_some(meta)
+    } else {
+        None
+    };
+    if let Some(meta) = cached {
         let count = meta["chunks"].as_u64().unwrap_or(0) as usize;
         let skin = meta["skin_type"].as_u64().map(|v| v as u8);
         let mut out = Vec::with_capacity(count);
@@ -350,6 +358,9 @@ pub fn cached_chunks(
         v.fps = cfg.fps;
     }
     let (cs, face_box, face_from) = chunks_and_box(&v, cfg)?;
+    if done.is_file() {
+        std::fs::remove_file(&done).map_err(|e| Error::io(&done, e))?;
+    }
     std::fs::create_dir_all(&root).map_err(|e| Error::io(&root, e))?;
     let s = cfg.size;
     for (k, c) in cs.iter().enumerate() {
@@ -382,9 +393,48 @@ pub fn cached_chunks(
             "face_from": face_from,
             "fps": v.fps,
             "source_fps": source_fps,
+            "source": source,
         }),
     )?;
     Ok((cs, v.skin_type))
+}
+
+/// What a video's folder holds, cheaply: its files' count, total size and latest modification
+/// (nanoseconds since 1970), over the folder and its subfolders. A video rewritten in place
+/// (another `synthesize` or `dataset` into the same folder) changes it.
+fn fingerprint(dir: &Path) -> Result<serde_json::Value> {
+    let (mut files, mut bytes, mut newest) = (0u64, 0u64, 0u128);
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        let listing: Vec<std::path::PathBuf> = if d.is_dir() {
+            std::fs::read_dir(&d)
+                .map_err(|e| Error::io(&d, e))?
+                .map(|e| e.map(|e| e.path()).map_err(|e| Error::io(&d, e)))
+                .collect::<Result<_>>()?
+        } else {
+            vec![d.clone()]
+        };
+        for path in listing {
+            let m = std::fs::metadata(&path).map_err(|e| Error::io(&path, e))?;
+            if m.is_dir() {
+                todo.push(path);
+            } else {
+                files += 1;
+                bytes += m.len();
+                let t = m
+                    .modified()
+                    .ok()
+                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    .map_or(0, |t| t.as_nanos());
+                newest = newest.max(t);
+            }
+        }
+    }
+    Ok(serde_json::json!({
+        "files": files,
+        "bytes": bytes,
+        "modified_unix_ns": newest.to_string(),
+    }))
 }
 
 #[cfg(test)]

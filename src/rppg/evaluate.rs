@@ -1,7 +1,8 @@
 //! `biofacenet rppg evaluate`: a trained PhysNet on videos it never saw. Per video, its chunks'
 //! predictions joined and scored with the toolbox's post-processing (`post::per_video`: HR by
 //! periodogram, SNR, MACC); over the videos and per Fitzpatrick group (where the videos' meta
-//! says the type): MAE, RMSE, MAPE, Pearson and mean SNR.
+//! says the type): MAE, RMSE, MAPE, Pearson and mean SNR. `--hr harmonic` reads every HR, the
+//! label's too, by `video::pulse`'s harmonic rule instead of the toolbox's highest bin.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::rppg::data::{Chunk, cached_chunks};
 use crate::rppg::post::{Metrics, VideoHr, metrics, per_video};
 use crate::rppg::train::{RppgConfig, batch, load_model, split_videos};
+use crate::video::pulse::HrEstimator;
 
 #[derive(Debug, Serialize)]
 pub struct VideoRow {
@@ -36,6 +38,8 @@ pub struct VideoRow {
 #[derive(Debug, Serialize)]
 pub struct Report {
     pub checkpoint: PathBuf,
+    /// How each HR was read off the periodogram: `peak` (the toolbox's) or `harmonic`.
+    pub hr_estimator: HrEstimator,
     pub videos: Vec<VideoRow>,
     pub overall: Metrics,
     pub groups: Vec<(String, Metrics)>,
@@ -100,6 +104,7 @@ fn baseline(
     frames: usize,
     (src, fps): (f64, f64),
     method: crate::video::pulse::Method,
+    est: HrEstimator,
 ) -> Result<VideoHr> {
     use crate::rppg::rate;
     let mask = dir.join("mask.png");
@@ -116,7 +121,7 @@ fn baseline(
     }
     let n = frames.min(rgb.len()).min(ppg.len());
     let tr = crate::video::pulse::trace(&rgb[..n], fps, method);
-    per_video(&tr, &ppg[..n], fps, false)
+    per_video(&tr, &ppg[..n], fps, false, est)
 }
 
 /// Which of a row's results a table reads.
@@ -149,6 +154,7 @@ pub fn evaluate(
     split: &str,
     cache: &Path,
     baselines: bool,
+    est: HrEstimator,
     backend: crate::backend::Backend,
 ) -> Result<Report> {
     let device = backend.device()?;
@@ -182,8 +188,8 @@ pub fn evaluate(
         let (pos, chrom) = if baselines {
             use crate::video::pulse::Method;
             (
-                Some(baseline(&d, pred.len(), (src, fps), Method::Pos)?),
-                Some(baseline(&d, pred.len(), (src, fps), Method::Chrom)?),
+                Some(baseline(&d, pred.len(), (src, fps), Method::Pos, est)?),
+                Some(baseline(&d, pred.len(), (src, fps), Method::Chrom, est)?),
             )
         } else {
             (None, None)
@@ -194,7 +200,7 @@ pub fn evaluate(
             fps,
             skin_type: skin,
             group: skin.map(crate::simulate::fitzpatrick_group),
-            hr: per_video(&pred, &label, fps, true)?,
+            hr: per_video(&pred, &label, fps, true, est)?,
             pos,
             chrom,
             video: d,
@@ -244,6 +250,7 @@ pub fn evaluate(
     };
     Ok(Report {
         checkpoint: run.to_path_buf(),
+        hr_estimator: est,
         videos: rows,
         overall,
         groups,
@@ -265,7 +272,12 @@ fn true_hr(dir: &Path) -> Option<f64> {
 
 /// A markdown table of a report's metrics, per method, overall and per group.
 pub fn markdown(r: &Report) -> String {
-    let mut s = table(&r.methods);
+    let how = match r.hr_estimator {
+        HrEstimator::Peak => "the periodogram's peak (the toolbox's)",
+        HrEstimator::Harmonic => "the harmonic rule (`--hr harmonic`)",
+    };
+    let mut s = format!("HR read at {how}:\n\n");
+    s.push_str(&table(&r.methods));
     if !r.against_truth.is_empty() {
         s.push_str(
             "\nAgainst each video's true HR (meta.json) instead of the label's periodogram:\n\n",

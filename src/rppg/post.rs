@@ -9,6 +9,7 @@ use rustfft::{FftPlanner, num_complex::Complex};
 use serde::Serialize;
 
 use crate::error::Result;
+use crate::video::pulse::HrEstimator;
 
 /// The band the toolbox filters to and searches for the heart rate in, Hz.
 pub const BAND_HZ: (f64, f64) = (0.6, 3.3);
@@ -107,10 +108,21 @@ pub fn periodogram(x: &[f64], fps: f64) -> (Vec<f64>, Vec<f64>) {
 
 /// HR (BPM) at the periodogram's peak within the band.
 pub fn fft_hr(x: &[f64], fps: f64) -> f64 {
+    fft_hr_with(x, fps, HrEstimator::Peak)
+}
+
+/// HR (BPM) off the same periodogram, read by `est`: `Peak` is the toolbox's highest bin;
+/// `Harmonic` is `video::pulse`'s rule (of the band's peaks with at least 15 % of the top
+/// power, the one with the most power at itself plus its 2nd harmonic), so a pulse whose 2nd
+/// harmonic the detrend and band-pass have lifted above its fundamental is read at its rate.
+pub fn fft_hr_with(x: &[f64], fps: f64, est: HrEstimator) -> f64 {
     let (f, p) = periodogram(x, fps);
-    let best = (0..f.len())
-        .filter(|&k| f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1)
-        .max_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let best = match est {
+        HrEstimator::Peak => (0..f.len())
+            .filter(|&k| f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1)
+            .max_by(|&a, &b| p[a].total_cmp(&p[b])),
+        HrEstimator::Harmonic => crate::video::pulse::peak_bin(&f, &p, BAND_HZ, est),
+    };
     best.map_or(f64::NAN, |k| 60.0 * f[k])
 }
 
@@ -159,8 +171,15 @@ pub struct VideoHr {
     pub macc: f64,
 }
 
-/// A video's prediction and label (DiffNormalized when `diff`) → its HR, SNR and MACC.
-pub fn per_video(pred: &[f64], label: &[f64], fps: f64, diff: bool) -> Result<VideoHr> {
+/// A video's prediction and label (DiffNormalized when `diff`) → its HR (both read by `est`),
+/// SNR and MACC.
+pub fn per_video(
+    pred: &[f64],
+    label: &[f64],
+    fps: f64,
+    diff: bool,
+    est: HrEstimator,
+) -> Result<VideoHr> {
     let prep = |x: &[f64]| -> Result<Vec<f64>> {
         let s: Vec<f64> = if diff {
             x.iter()
@@ -175,10 +194,10 @@ pub fn per_video(pred: &[f64], label: &[f64], fps: f64, diff: bool) -> Result<Vi
         bandpass(&detrend(&s, DETREND_LAMBDA), fps)
     };
     let (p, l) = (prep(pred)?, prep(label)?);
-    let hr_label = fft_hr(&l, fps);
+    let hr_label = fft_hr_with(&l, fps, est);
     Ok(VideoHr {
         hr_label_bpm: hr_label,
-        hr_pred_bpm: fft_hr(&p, fps),
+        hr_pred_bpm: fft_hr_with(&p, fps, est),
         snr_db: snr_db(&p, hr_label, fps),
         macc: macc(&p, &l),
     })
@@ -274,6 +293,38 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_pulse_with_ordinary_harmonics_is_read_at_its_rate_only_by_the_harmonic_rule() {
+        // The held-out set's subject21: our synthetic PPG at 48.6 BPM (mean HR 48.9), whose
+        // 2nd harmonic has 0.30 of the fundamental's power. The λ = 100 detrend and the 0.6-Hz
+        // band edge, applied as the toolbox applies them, lift the harmonic above the
+        // fundamental, so the toolbox's peak reads twice the rate.
+        let (fps, hr) = (30.0, 48.87);
+        let x =
+            crate::video::ppg::Synthetic::parse("synthetic:hr=48.633,hrv=0.0124,seed=1105185585")
+                .unwrap()
+                .generate(fps, 1800);
+        let diff: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).chain([0.0]).collect();
+        let peak = per_video(&diff, &diff, fps, true, HrEstimator::Peak).unwrap();
+        let harmonic = per_video(&diff, &diff, fps, true, HrEstimator::Harmonic).unwrap();
+        // nfft 2048 at 30 fps: bins of 0.88 BPM.
+        assert!((peak.hr_pred_bpm - 2.0 * hr).abs() < 1.0, "{peak:?}");
+        assert!((harmonic.hr_pred_bpm - hr).abs() < 1.0, "{harmonic:?}");
+        assert_eq!(harmonic.hr_label_bpm, harmonic.hr_pred_bpm);
+        // A fundamental-dominant pulse at 90 BPM reads the same either way.
+        let w = std::f64::consts::TAU * 90.0 / 60.0 / fps;
+        let y: Vec<f64> = (0..1800)
+            .map(|i| (w * i as f64).sin() + 0.5 * (2.0 * w * i as f64).sin())
+            .collect();
+        let d: Vec<f64> = y.windows(2).map(|w| w[1] - w[0]).chain([0.0]).collect();
+        let (a, b) = (
+            per_video(&d, &d, fps, true, HrEstimator::Peak).unwrap(),
+            per_video(&d, &d, fps, true, HrEstimator::Harmonic).unwrap(),
+        );
+        assert_eq!(a.hr_pred_bpm, b.hr_pred_bpm);
+        assert!((a.hr_pred_bpm - 90.0).abs() < 1.0, "{a:?}");
+    }
+
+    #[test]
     fn a_clean_pulse_gives_its_heart_rate_and_a_high_snr() {
         let fps = 30.0;
         let hr = 72.0;
@@ -281,7 +332,7 @@ mod tests {
             .map(|i| (std::f64::consts::TAU * hr / 60.0 * i as f64 / fps).sin() + 0.002 * i as f64)
             .collect();
         let diff: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).chain([0.0]).collect();
-        let v = per_video(&diff, &diff, fps, true).unwrap();
+        let v = per_video(&diff, &diff, fps, true, HrEstimator::Peak).unwrap();
         // nfft 1024 at 30 fps: bins of 1.76 BPM.
         assert!((v.hr_pred_bpm - hr).abs() < 1.8, "{v:?}");
         assert_eq!(v.hr_pred_bpm, v.hr_label_bpm);

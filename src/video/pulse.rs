@@ -208,29 +208,28 @@ pub fn heart_rate(x: &[f64], fps: f64) -> Option<f64> {
     heart_rate_with(x, fps, HrEstimator::default())
 }
 
-/// Heart rate (BPM) with a chosen estimator.
-pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
-    let (f, p) = spectrum(x, fps);
-    let argmax = |lo: f64, hi: f64| {
-        let mut best: Option<usize> = None;
-        for k in 1..f.len() - 1 {
-            if f[k] >= lo && f[k] <= hi && best.is_none_or(|b| p[k] > p[b]) {
-                best = Some(k);
-            }
+/// The bin a heart rate is read at, among bins 1..n−1 of the spectrum (`f` Hz, power `p`)
+/// inside `band` (Hz): the highest (`Peak`), or (`Harmonic`) among the band's local peaks with
+/// at least [`HARMONIC_RATIO`] of the highest one's power, the one with the most power at itself
+/// plus the highest bin within ±3 % of twice its frequency. None where the band holds no bin.
+pub fn peak_bin(f: &[f64], p: &[f64], band: (f64, f64), est: HrEstimator) -> Option<usize> {
+    let n = f.len().min(p.len());
+    let inside = |k: usize| f[k] >= band.0 && f[k] <= band.1;
+    let mut best: Option<usize> = None;
+    for k in 1..n.saturating_sub(1) {
+        if inside(k) && best.is_none_or(|b| p[k] > p[b]) {
+            best = Some(k);
         }
-        best
-    };
-    let mut best = argmax(BAND_HZ.0, BAND_HZ.1);
+    }
     if let (HrEstimator::Harmonic, Some(top)) = (est, best) {
-        // Among the band's local peaks with at least HARMONIC_RATIO of the top power, the one
-        // with the most power at itself plus its 2nd harmonic.
         let score = |k: usize| {
-            let (lo, hi) = ((2 * k * 97) / 100, ((2 * k * 103) / 100).min(p.len() - 1));
-            p[k] + p[lo..=hi].iter().cloned().fold(0.0, f64::max)
+            let (lo, hi) = ((2 * k * 97) / 100, ((2 * k * 103) / 100).min(n - 1));
+            p[k] + p
+                .get(lo..=hi)
+                .map_or(0.0, |s| s.iter().cloned().fold(0.0, f64::max))
         };
-        for k in 1..f.len() - 1 {
-            if f[k] >= BAND_HZ.0
-                && f[k] <= BAND_HZ.1
+        for k in 1..n - 1 {
+            if inside(k)
                 && p[k] >= p[k - 1]
                 && p[k] >= p[k + 1]
                 && p[k] >= HARMONIC_RATIO * p[top]
@@ -240,6 +239,13 @@ pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
             }
         }
     }
+    best
+}
+
+/// Heart rate (BPM) with a chosen estimator.
+pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
+    let (f, p) = spectrum(x, fps);
+    let best = peak_bin(&f, &p, BAND_HZ, est);
     let k = best?;
     if p[k] <= 0.0 || !p[k].is_finite() {
         return None;
