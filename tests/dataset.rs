@@ -103,6 +103,10 @@ fn a_dataset_is_balanced_and_its_ubfc_videos_are_our_frames() {
     let s = run(&cfg, &out, &[]);
     assert_eq!(s["videos"], 12);
     assert_eq!(s["made"], 12);
+    assert!(
+        !out.join(".staging").exists(),
+        "a finished run left its staging folder"
+    );
     // Every type within one of N/6 = 2.
     for t in s["types"].as_array().unwrap() {
         assert_eq!(t["videos"], 2, "{t}");
@@ -241,6 +245,7 @@ fn shards_merge_to_one_run_and_a_killed_run_resumes_to_the_same_dataset() {
         tree(&killed) == reference,
         "the resumed dataset differs from one run"
     );
+    assert!(!killed.join(".staging").exists());
     // Without --force, a different config into the same folder is refused.
     let other = config(tmp.path(), 3.0, "");
     let o = bin()

@@ -308,6 +308,9 @@ pub fn run(opts: &Options) -> Result<Summary> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    // The staging folder goes once empty; another shard still at work keeps it (and its
+    // `create_dir_all` makes it again if this removal came first).
+    let _ = std::fs::remove_dir(opts.out.join(layout::STAGING));
     let secs = started.elapsed().as_secs_f64();
     let frames = (c.seconds * c.fps).round() as usize;
     let (types, groups) = balance::tally(&labs);
