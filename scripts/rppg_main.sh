@@ -4,7 +4,10 @@
 # and head motion varied), train PhysNet on it (configs/rppg.toml: 24 px, chunks of 128, Adam
 # 1e-3), and score it on the held-out set (configs/rppg_test_set.toml: other identities, the 8
 # cameras and the PPG recording training never saw, another seed) beside POS and CHROM.
-# Usage: scripts/rppg_main.sh [OUT]   (RESUME=1 continues an interrupted training)
+# It scores twice: the toolbox's HR (the periodogram's peak, evaluate.json) and the harmonic
+# rule (`--hr harmonic`, evaluate_harmonic.json).
+# Usage: scripts/rppg_main.sh [OUT]   (RESUME=1 continues an interrupted training;
+#        CONFIG=configs/rppg_prn.toml trains PRN instead, about 24 min)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/rppg_main}
@@ -15,8 +18,11 @@ start=$(date +%s)
 $BIN dataset --config configs/rppg_train_set.toml --out "$OUT/train_set" > "$OUT/train_set.json"
 $BIN dataset --config configs/rppg_test_set.toml --out "$OUT/test_set" > "$OUT/test_set.json"
 made=$(date +%s)
-$BIN rppg train --data "$OUT/train_set" --out "$OUT/run" --cache "$OUT/cache" ${RESUME:+--resume} > "$OUT/train.json"
+$BIN rppg train --data "$OUT/train_set" --out "$OUT/run" --cache "$OUT/cache" \
+    --config "${CONFIG:-configs/rppg.toml}" ${RESUME:+--resume} > "$OUT/train.json"
 trained=$(date +%s)
 $BIN rppg evaluate --checkpoint "$OUT/run" --data "$OUT/test_set" --cache "$OUT/cache" --baselines > "$OUT/evaluate.json"
+$BIN rppg evaluate --checkpoint "$OUT/run" --data "$OUT/test_set" --cache "$OUT/cache" --baselines \
+    --hr harmonic > "$OUT/evaluate_harmonic.json"
 done_=$(date +%s)
 echo "datasets $((made - start)) s, training $((trained - made)) s, evaluation $((done_ - trained)) s, total $((done_ - start)) s" | tee "$OUT/times.txt"
