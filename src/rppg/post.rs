@@ -117,13 +117,7 @@ pub fn fft_hr(x: &[f64], fps: f64) -> f64 {
 /// harmonic the detrend and band-pass have lifted above its fundamental is read at its rate.
 pub fn fft_hr_with(x: &[f64], fps: f64, est: HrEstimator) -> f64 {
     let (f, p) = periodogram(x, fps);
-    let best = match est {
-        HrEstimator::Peak => (0..f.len())
-            .filter(|&k| f[k] >= BAND_HZ.0 && f[k] <= BAND_HZ.1)
-            .max_by(|&a, &b| p[a].total_cmp(&p[b])),
-        HrEstimator::Harmonic => crate::video::pulse::peak_bin(&f, &p, BAND_HZ, est),
-    };
-    best.map_or(f64::NAN, |k| 60.0 * f[k])
+    crate::video::pulse::peak_bin(&f, &p, BAND_HZ, est).map_or(f64::NAN, |k| 60.0 * f[k])
 }
 
 /// SNR (dB): power within ±6 BPM of `hr_label`'s first two harmonics over the rest of the band.

@@ -245,8 +245,7 @@ pub fn peak_bin(f: &[f64], p: &[f64], band: (f64, f64), est: HrEstimator) -> Opt
 /// Heart rate (BPM) with a chosen estimator.
 pub fn heart_rate_with(x: &[f64], fps: f64, est: HrEstimator) -> Option<f64> {
     let (f, p) = spectrum(x, fps);
-    let best = peak_bin(&f, &p, BAND_HZ, est);
-    let k = best?;
+    let k = peak_bin(&f, &p, BAND_HZ, est)?;
     if p[k] <= 0.0 || !p[k].is_finite() {
         return None;
     }
