@@ -3,8 +3,9 @@
 # 0 of one simulated face of each Fitzpatrick type, in eight framings: configs/video_face.toml
 # at size 128 or 256, fill 0.9 or 0.6, a background of 0.05 or 0.18 grey (frame-metered); for
 # the paper and the layered skin models. Prints the types found per framing. SPECULAR=1 adds the
-# skin's surface highlights (`[render.specular]` at its defaults).
-# Usage: [SPECULAR=1] scripts/haar_grid.sh [OUT]   (needs opencv-python-headless<5 and numpy)
+# skin's surface highlights (`[render.specular]` at its defaults). SEED=N draws other faces
+# (default 7); SH=PRESET another light (default video_face.toml's `room`).
+# Usage: [SPECULAR=1] [SEED=N] [SH=PRESET] scripts/haar_grid.sh [OUT]   (needs opencv-python-headless<5 and numpy)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/haar_grid}
@@ -15,11 +16,11 @@ roman=(I II III IV V VI)
 echo "| skin model | size, fill, background | types found |"
 echo "|---|---|---|"
 for preset in paper layered; do
-  [ -d "$OUT/sim_$preset" ] || $BIN simulate --out "$OUT/sim_$preset" --count 6 --size 128 --seed 7 \
+  [ -d "$OUT/sim_$preset" ] || $BIN simulate --out "$OUT/sim_$preset" --count 6 --size 128 --seed "${SEED:-7}" \
       --layout mesh --preset $preset > /dev/null
   for size in 128 256; do for fill in 0.9 0.6; do for bg in 0.05 0.18; do
     name="${preset}_s${size}_f${fill}_b${bg}"
-    sed "s/^size = 128/size = $size/; s/^fill = 0.9 .*/fill = $fill/; s/^background = .*/background = [$bg, $bg, $bg]/" \
+    sed "s/^size = 128/size = $size/; s/^fill = 0.9 .*/fill = $fill/; s/^background = .*/background = [$bg, $bg, $bg]/; s/^sh = .*/sh = \"${SH:-room}\"/" \
         configs/video_face.toml > "$OUT/$name.toml"
     if [ "${SPECULAR:-0}" = 1 ]; then printf '\n[render.specular]\n' >> "$OUT/$name.toml"; fi
     found=""

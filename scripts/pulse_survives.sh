@@ -22,7 +22,7 @@ if [ "${SPECULAR:-0}" = 1 ]; then
   { cat configs/video_face.toml; printf '\n[render.specular]\n'; } > "$SCENE"
 fi
 [ -d "$OUT/sim" ] || $BIN simulate --out "$OUT/sim" --count 6 --size 128 --seed 7 --layout mesh --preset layered > /dev/null
-printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\n' > "$OUT/anchored.toml"
+printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\nsmooth_frames = 15.0\n' > "$OUT/anchored.toml"
 hrs=(58 66 74 83 95 108)
 new=(92 51 117 64 72 81)
 for k in 0 1 2 3 4 5; do

@@ -5,7 +5,9 @@
 # post-processing: detrend λ 100, 0.6–3.3 Hz band-pass, periodogram), on
 #   rendered/ — one simulated face of each Fitzpatrick type I–VI (the layered skin model, mesh
 #               layout), rendered CLIP_S s with configs/video_face.toml (webcam exposure, noise,
-#               8 bits, head motion), each at its own synthetic HR;
+#               8 bits, a ceiling light, smooth head motion) at SIZE px (default 256: the face
+#               about 230 px high, as in the toolbox's 640 × 480 UBFC-rPPG and PURE videos;
+#               video_face.toml's own 128 px is a thumbnail of that), each at its own synthetic HR;
 #   anchored/ — with CHECKPOINT=RUN, the sample photo as a photo-anchored video re-toned to
 #               each type (`synthesize --photo --skin-type`), 256 px.
 # The weights are not shipped (Responsible AI Licence): WEIGHTS=DIR holds the toolbox's
@@ -16,7 +18,7 @@
 # faces (anchored ones keep the photo's own).
 # PHOTO=FILE (with its landmarks in PHOTO_LANDMARKS=CSV; default the sample photo's) anchors on
 # another photo, e.g. one scripts/grey_dark.py made from the sample photo.
-# Usage: WEIGHTS=DIR [CHECKPOINT=RUN] [CLIP_S=S] [SPECULAR=1] [PHOTO=FILE] scripts/toolbox_physnet_check.sh [OUT]
+# Usage: WEIGHTS=DIR [CHECKPOINT=RUN] [CLIP_S=S] [SIZE=PX] [SPECULAR=1] [PHOTO=FILE] scripts/toolbox_physnet_check.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/toolbox_check}
@@ -27,11 +29,9 @@ PHOTO_LANDMARKS=${PHOTO_LANDMARKS:-data/samples/astronaut_landmarks.csv}
 BIN=target/release/biofacenet
 cargo build --release --quiet
 mkdir -p "$OUT"
-SCENE=configs/video_face.toml
-if [ "${SPECULAR:-0}" = 1 ]; then
-  SCENE="$OUT/video_face_specular.toml"
-  { cat configs/video_face.toml; printf '\n[render.specular]\n'; } > "$SCENE"
-fi
+SCENE="$OUT/video_face.toml"
+sed "s/^size = 128$/size = ${SIZE:-256}/" configs/video_face.toml > "$SCENE"
+if [ "${SPECULAR:-0}" = 1 ]; then printf '\n[render.specular]\n' >> "$SCENE"; fi
 [ -d "$OUT/sim" ] || $BIN simulate --out "$OUT/sim" --count 6 --size 128 --seed 7 --layout mesh --preset layered > /dev/null
 hrs=(58 66 74 83 95 108)
 mkdir -p "$OUT/rendered"
@@ -43,7 +43,7 @@ done
 sets=(rendered)
 if [ -n "${CHECKPOINT:-}" ]; then
   mkdir -p "$OUT/anchored"
-  printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\n' > "$OUT/anchored.toml"
+  printf '[video]\nquantize_bits = 8\n[video.noise]\nfull_well_e = 10000\nread_e = 10\n[render]\nsize = 256\n[render.motion]\nstep_deg = 0.15\nmax_deg = 8.0\nstep_cm = 0.0\nmax_cm = 0.0\nsmooth_frames = 15.0\n' > "$OUT/anchored.toml"
   for k in 1 2 3 4 5 6; do
     v="$OUT/anchored/type$k"
     [ -d "$v" ] || $BIN synthesize --photo "$PHOTO" --landmarks "$PHOTO_LANDMARKS" \

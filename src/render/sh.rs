@@ -89,10 +89,48 @@ pub fn white(a: f64, d: f64, dir: [f64; 3]) -> Coefficients {
     c
 }
 
+/// A distant white light of strength `d` from unit direction `dir`, as order-2 SH of the
+/// clamped cosine d · max(0, n · dir) (Ramamoorthi & Hanrahan 2001: the band weights π, 2π/3,
+/// π/4 on the light's own SH): within 0.1 · d of the clamped cosine everywhere, and never below
+/// −0.04 · d, where [`white`]'s linear lobe goes to −d on the side facing away.
+pub fn directional(d: f64, dir: [f64; 3]) -> Coefficients {
+    let [x, y, z] = dir;
+    // Each basis function's normalisation N_j (DECA's constant is the band weight × N_j,
+    // except the constant term's, which is N_0 alone) and its polynomial at the light.
+    let n1 = (3.0 / (4.0 * PI)).sqrt();
+    let n2 = 0.5 * (15.0 / PI).sqrt();
+    let p = [
+        1.0,
+        x,
+        y,
+        z,
+        x * y,
+        x * z,
+        y * z,
+        x * x - y * y,
+        3.0 * z * z - 1.0,
+    ];
+    let norm = [
+        PI / (4.0 * PI).sqrt(),
+        n1,
+        n1,
+        n1,
+        n2,
+        n2,
+        n2,
+        0.25 * (15.0 / PI).sqrt(),
+        0.25 * (5.0 / PI).sqrt(),
+    ];
+    std::array::from_fn(|j| [d * norm[j] * p[j]; 3])
+}
+
 impl ShSpec {
-    /// The coefficients. Presets (white light, shading about 1 on a frontal normal):
-    /// `ambient` (1 everywhere: albedo only), `frontal` (0.7 ambient + 0.3 from the camera,
-    /// a little above), `side` (0.6 ambient + 0.4 from the viewer's left and above).
+    /// The coefficients. Presets (white light, shading about 1 on a frontal normal unless
+    /// said): `ambient` (1 everywhere: albedo only), `frontal` (0.7 ambient + 0.3 from the
+    /// camera, a little above), `side` (0.6 ambient + 0.4 from the viewer's left and above),
+    /// `room` (a ceiling light: 0.15 ambient + 0.85 [`directional`] from 63° above the camera's
+    /// axis, 0.50 on a frontal normal; the brow, nose and cheekbones lit, the eye sockets and
+    /// the jaw's underside in shade).
     pub fn coefficients(&self) -> Result<Coefficients> {
         match self {
             ShSpec::Preset(name) => match name.as_str() {
@@ -107,9 +145,21 @@ impl ShSpec {
                     0.4,
                     crate::render::mesh::normalize([-0.7, 0.3, 0.6]),
                 )),
+                "room" => {
+                    let mut c = white(0.15, 0.0, [0.0, 0.0, 1.0]);
+                    let d = directional(0.85, crate::render::mesh::normalize([0.0, 1.0, 0.5]));
+                    for (cj, dj) in c.iter_mut().zip(d) {
+                        for ch in 0..3 {
+                            cj[ch] += dj[ch];
+                        }
+                    }
+                    Ok(c)
+                }
                 other => Err(Error::invalid(
                     "render.sh",
-                    format!("`ambient`, `frontal`, `side` or 9 [r, g, b] triples, got `{other}`"),
+                    format!(
+                        "`ambient`, `frontal`, `side`, `room` or 9 [r, g, b] triples, got `{other}`"
+                    ),
                 )),
             },
             ShSpec::Coefficients(v) => {
@@ -178,6 +228,28 @@ mod tests {
     }
 
     #[test]
+    fn a_directional_light_is_its_clamped_cosine_to_within_a_tenth() {
+        let k = deca_constants();
+        let l = crate::render::mesh::normalize([0.3, 0.8, 0.5]);
+        let sh = directional(2.0, l);
+        let mut worst: f64 = 0.0;
+        for i in 0..400 {
+            let zc = 1.0 - 2.0 * (i as f64 + 0.5) / 400.0;
+            let r = (1.0 - zc * zc).sqrt();
+            let a = i as f64 * 2.399_963;
+            let n = [r * a.cos(), r * a.sin(), zc];
+            let want = 2.0 * (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
+            let got = shade(&sh, n, &k);
+            assert!(got[0] >= -0.04 * 2.0 - 1e-9, "normal {i}: {}", got[0]);
+            worst = worst.max((got[0] - want).abs());
+        }
+        assert!(worst <= 0.1 * 2.0 && worst > 0.05, "worst {worst}");
+        // Facing the light: 1.0625 × d (the order-2 truncation's known excess).
+        let s = shade(&sh, l, &k)[1];
+        assert!((s - 2.0 * 1.0625).abs() < 1e-9, "{s}");
+    }
+
+    #[test]
     fn presets_shade_a_frontal_normal_near_one_and_bad_specs_are_refused() {
         let k = deca_constants();
         let s = shade(
@@ -192,6 +264,16 @@ mod tests {
             &k,
         );
         assert!((a[1] - 1.0).abs() < 1e-12);
+        // The ceiling light: the brow above the eye lit more than the jaw's underside.
+        let room = ShSpec::Preset("room".into()).coefficients().unwrap();
+        let up = shade(&room, crate::render::mesh::normalize([0.0, 0.6, 0.8]), &k);
+        let down = shade(&room, crate::render::mesh::normalize([0.0, -0.8, 0.6]), &k);
+        let front = shade(&room, [0.0, 0.0, 1.0], &k);
+        assert!(
+            up[0] > 0.9 && (0.05..0.2).contains(&down[0]),
+            "{up:?} {down:?}"
+        );
+        assert!((front[0] - 0.50).abs() < 0.01, "{front:?}");
         assert!(ShSpec::Preset("sunset".into()).coefficients().is_err());
         assert!(
             ShSpec::Coefficients(vec![[0.0; 3]; 4])
