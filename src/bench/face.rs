@@ -290,17 +290,19 @@ fn png_levels(frames: &[Vec<f32>], n: usize) -> Result<String> {
     Ok(md)
 }
 
-/// Six skin types (simulated in the mesh layout, seed 2027) × three poses, rendered under
-/// `configs/video_face.toml`'s light at 128 px, into one PNG (sRGB, 8 bit).
+/// Six skin types (simulated in the mesh layout with the layered skin model, measured skin's
+/// colours, seed 2027) × three poses, rendered under `configs/video_face.toml`'s light at 128
+/// px, into one PNG (sRGB, 8 bit).
 pub fn contact_sheet(out: &Path) -> Result<PathBuf> {
-    let scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    let mut scene = Scene::load(&manifest_dir().join("configs/video_face.toml"))?;
+    scene.spectral.preset = crate::physics::skin::Preset::Layered;
     let mut spec = scene
         .render
         .clone()
         .ok_or_else(|| Error::Internal("[render]".into()))?;
     // An 18 % grey room behind each face, each exposed as a webcam would, on the whole frame.
     spec.background = [0.18; 3];
-    let sim = Simulator::new(128, &Scene::default())?.with_layout(Layout::Mesh)?;
+    let sim = Simulator::new(128, &scene)?.with_layout(Layout::Mesh)?;
     let poses = [
         Pose::default(),
         Pose {

@@ -144,6 +144,9 @@ pub struct SceneDraws {
     /// Head motion: per-frame step and bound of the rotations, degrees.
     pub motion_step_deg: Range,
     pub motion_max_deg: Range,
+    /// The head's velocity's correlation time in frames (`[render.motion] smooth_frames`; 0:
+    /// the paper's walk, a fresh step each frame). Drawn only when the range's top is above 0.
+    pub motion_smooth_frames: Range,
     /// Linear grey level behind the face.
     pub background: Range,
     /// The skin surface's highlights (`[render.specular]`): Fresnel reflectance at normal
@@ -169,6 +172,7 @@ impl Default for SceneDraws {
             read_e: [10.0, 10.0],
             motion_step_deg: [0.15, 0.15],
             motion_max_deg: [8.0, 8.0],
+            motion_smooth_frames: [0.0, 0.0],
             background: [0.05, 0.05],
             specular_f0: [0.0, 0.0],
             specular_roughness: [0.35, 0.35],
@@ -370,6 +374,12 @@ impl DatasetConfig {
         check_range("scene.read_e", d.read_e, 0.0, 1000.0)?;
         check_range("scene.motion_step_deg", d.motion_step_deg, 0.0, 10.0)?;
         check_range("scene.motion_max_deg", d.motion_max_deg, 0.0, 45.0)?;
+        check_range(
+            "scene.motion_smooth_frames",
+            d.motion_smooth_frames,
+            0.0,
+            1000.0,
+        )?;
         check_range("scene.background", d.background, 0.0, 1.0)?;
         check_range("scene.specular_f0", d.specular_f0, 0.0, 0.2)?;
         check_range("scene.specular_roughness", d.specular_roughness, 0.05, 1.0)?;

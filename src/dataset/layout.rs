@@ -90,6 +90,7 @@ pub fn scene_of(
         motion: Some(crate::render::pose::HeadMotion {
             step_deg: v.motion_step_deg,
             max_deg: v.motion_max_deg,
+            smooth_frames: v.motion_smooth_frames,
             ..Default::default()
         }),
         ..Default::default()
@@ -231,4 +232,21 @@ pub fn write_video(
         std::fs::rename(&from, &to).map_err(|e| Error::io(&to, e))?;
     }
     std::fs::remove_dir_all(&stage).map_err(|e| Error::io(&stage, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_drawn_smooth_head_reaches_the_videos_render() {
+        let text = "seed = 5\nseconds = 4.0\nlayouts = [\"biofacenet\"]\n[identities]\nsimulated = 2\n[skin]\ntypes = [\"I\"]\nper_identity = 1\n[ppg]\nhr_bpm = [50.0, 120.0]\n[scene]\nmotion_smooth_frames = [5.0, 30.0]\n";
+        let c = DatasetConfig::from_toml(text, Path::new("dataset.toml")).unwrap();
+        let plan = crate::dataset::plan::Plan::new(&c, None).unwrap();
+        let v = &plan.videos[0];
+        assert!((5.0..=30.0).contains(&v.motion_smooth_frames));
+        let scene = scene_of(&c, v, Preset::default(), None).unwrap();
+        let motion = scene.render.unwrap().motion.unwrap();
+        assert_eq!(motion.smooth_frames, v.motion_smooth_frames);
+    }
 }

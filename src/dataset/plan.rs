@@ -67,6 +67,8 @@ pub struct VideoDraw {
     pub read_e: f64,
     pub motion_step_deg: f64,
     pub motion_max_deg: f64,
+    /// The head velocity's correlation time, frames (0: the paper's walk).
+    pub motion_smooth_frames: f64,
     pub background: f64,
     /// The skin's highlights: (f0, roughness); None without (`scene.specular_f0` [0, 0], or a
     /// draw of 0).
@@ -346,6 +348,7 @@ impl Plan {
                     .map(|e| draw(&mut rng, e.crf).round() as u32),
                 seed: rng.random(),
                 specular: None,
+                motion_smooth_frames: 0.0,
             };
             // Drawn last, and only when asked for, so a config without highlights draws the
             // same videos as before they existed.
@@ -353,6 +356,10 @@ impl Plan {
                 let f0 = draw(&mut rng, d.specular_f0);
                 let roughness = draw(&mut rng, d.specular_roughness);
                 v.specular = (f0 > 0.0).then_some([f0, roughness]);
+            }
+            // The same: drawn only when asked for.
+            if d.motion_smooth_frames[1] > 0.0 {
+                v.motion_smooth_frames = draw(&mut rng, d.motion_smooth_frames);
             }
             let p = ppg_at_rate(&v.ppg, &recs, c.fps, frames)?;
             v.mean_hr_bpm =
@@ -466,6 +473,19 @@ mod tests {
             );
             let mut b = b.clone();
             b.specular = None;
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
+    }
+
+    #[test]
+    fn smooth_motion_is_drawn_only_when_asked_and_leaves_the_other_draws_alone() {
+        let plain = Plan::new(&config(""), None).unwrap();
+        assert!(plain.videos.iter().all(|v| v.motion_smooth_frames == 0.0));
+        let smooth = Plan::new(&config("motion_smooth_frames = [5.0, 30.0]\n"), None).unwrap();
+        for (a, b) in plain.videos.iter().zip(&smooth.videos) {
+            assert!((5.0..=30.0).contains(&b.motion_smooth_frames));
+            let mut b = b.clone();
+            b.motion_smooth_frames = 0.0;
             assert_eq!(format!("{a:?}"), format!("{b:?}"));
         }
     }
