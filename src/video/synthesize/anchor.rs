@@ -14,7 +14,8 @@
 //! shading of the photo's light at the point's normal now and at rest. Off the mesh, each pixel
 //! follows the face's motion by a displacement interpolated from the vertices' (inverse squared
 //! distance, on a 17 × 17 grid) that falls off with the distance from the face (a Gaussian of
-//! half the face's height): hair and collar move with the head, the far room stays still.
+//! half the face's height, and under the chin of a fifth of it): hair moves with the head, the
+//! neck partly, the shoulders, clothes and the far room stay still.
 //! Skin is where the decomposition's mask is skin, off the eye and mouth openings and the brows
 //! (`render::features`: the mesh's landmarks place them), facing the camera; its edge is
 //! feathered over one texel of the maps. At rest and at
@@ -38,6 +39,10 @@ use crate::video::synthesize::sources::Source;
 /// Above this v (the brows' top, MediaPipe 105 and 66 at 0.256) the mesh's texels off the skin
 /// mask are not re-toned: a fringe of hair over the forehead keeps its own colour.
 const FOREHEAD_HAIR_V: f64 = 0.25;
+
+/// How far under the chin the head's motion reaches the picture (a Gaussian's spread, in face
+/// heights): the neck turns with the head, the torso does not.
+const NECK: f64 = 0.2;
 
 /// How much of a re-tone a mesh texel at (u, v) takes: none off the skin above the brows (a
 /// fringe of hair the forehead takes in), `likeness` (how like the photo's skin its colour
@@ -357,7 +362,9 @@ impl Anchor {
     /// weights 1/(d² + s²)², d the node's distance to the vertex now and s 2 % of the side, so
     /// that just outside the mesh the picture moves as the border next to it does (no seam
     /// where the two meet); times a Gaussian fall-off of half the face's height in the distance
-    /// to the nearest of them, so the far room stays.
+    /// to the nearest of them, so the far room stays; and below the chin (where it is now)
+    /// times a Gaussian of a fifth of the face's height in the depth under it: the neck carries
+    /// the head's motion down a little way, and the shoulders and clothes stay where they are.
     fn displacement(&self, pose: &Pose) -> Vec<[f64; 2]> {
         let r = pose.rotation();
         // Only the border's vertices move the picture: (where each is now, where it was).
@@ -373,6 +380,8 @@ impl Anchor {
         let step = self.side as f64 / (GRID - 1) as f64;
         let soft = (0.02 * self.side as f64).powi(2);
         let fall = 2.0 * (0.5 * self.face_px).powi(2);
+        let chin = border.iter().map(|(a, _)| a[1]).fold(f64::MIN, f64::max);
+        let neck = 2.0 * (NECK * self.face_px).powi(2);
         let mut grid = Vec::with_capacity(GRID * GRID);
         for gy in 0..GRID {
             for gx in 0..GRID {
@@ -386,7 +395,8 @@ impl Anchor {
                     acc[1] += w * (a[1] - b[1]);
                     wsum += w;
                 }
-                let f = (-dmin / fall).exp() / wsum.max(1e-300);
+                let under = (g[1] - chin).max(0.0);
+                let f = (-dmin / fall - under * under / neck).exp() / wsum.max(1e-300);
                 grid.push([acc[0] * f, acc[1] * f]);
             }
         }
@@ -589,6 +599,63 @@ mod tests {
         assert!(
             worst < 0.25 * moved,
             "off by {worst} px where the border moved {moved} px"
+        );
+    }
+
+    #[test]
+    fn the_clothes_under_the_neck_stay_while_the_hair_follows_the_head() {
+        let side = 128;
+        let photo = Photo {
+            width: side,
+            height: side,
+            rgb: vec![0.5; side * side * 3],
+        };
+        let spec = RenderSpec {
+            size: side,
+            ..RenderSpec::default()
+        };
+        // A face a third of the frame high, so there is room above and below it.
+        let a = Anchor::new(
+            &photo,
+            (Pose::default(), 0.3 * side as f64 / 16.0),
+            crate::render::sh::white(1.0, 0.0, [0.0, 0.0, 1.0]),
+            &spec,
+            2,
+            0,
+        )
+        .unwrap();
+        let turned = Pose {
+            yaw_deg: 10.0,
+            pitch_deg: -5.0,
+            ..Pose::default()
+        };
+        let grid = a.displacement(&turned);
+        let step = side as f64 / (GRID - 1) as f64;
+        let r = turned.rotation();
+        let ys: Vec<f64> = OVAL
+            .iter()
+            .map(|&i| {
+                a.camera
+                    .project(turned.apply(&r, a.mesh.positions[i]), side)
+                    .y
+            })
+            .collect();
+        let (top, chin) = (
+            ys.iter().copied().fold(f64::MAX, f64::min),
+            ys.iter().copied().fold(f64::MIN, f64::max),
+        );
+        // Half the face's height under the chin and over the forehead.
+        let h = 0.5 * a.face_px;
+        assert!(chin + h < side as f64 && top - h > 0.0, "{top} {chin} {h}");
+        let len = |d: [f64; 2]| d[0].hypot(d[1]);
+        let x = 0.5 * side as f64;
+        let (below, above) = (
+            len(grid_at(&grid, step, x, chin + h)),
+            len(grid_at(&grid, step, x, top - h)),
+        );
+        assert!(
+            below < 0.1 * above && above > 0.5,
+            "below {below} above {above}"
         );
     }
 
