@@ -554,8 +554,10 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_picture_off_the_mesh_moves_as_the_border_beside_it() {
+    /// An anchor on a grey photo whose face is `scale` × the frame's side / 16 px per cm, the
+    /// off-mesh displacement grid at 10° of yaw and −5° of pitch, the grid's step, and where
+    /// each border vertex is at that pose.
+    fn turned(scale: f64) -> (Anchor, Vec<[f64; 2]>, f64, Vec<[f64; 2]>) {
         let side = 128;
         let photo = Photo {
             width: side,
@@ -568,30 +570,39 @@ mod tests {
         };
         let a = Anchor::new(
             &photo,
-            (Pose::default(), 0.6 * side as f64 / 16.0),
+            (Pose::default(), scale * side as f64 / 16.0),
             crate::render::sh::white(1.0, 0.0, [0.0, 0.0, 1.0]),
             &spec,
             2,
             0,
         )
         .unwrap();
-        let turned = Pose {
+        let pose = Pose {
             yaw_deg: 10.0,
             pitch_deg: -5.0,
             ..Pose::default()
         };
-        let grid = a.displacement(&turned);
-        let step = side as f64 / (GRID - 1) as f64;
-        let r = turned.rotation();
+        let grid = a.displacement(&pose);
+        let r = pose.rotation();
+        let now = OVAL
+            .iter()
+            .map(|&i| {
+                let q = a.camera.project(pose.apply(&r, a.mesh.positions[i]), side);
+                [q.x, q.y]
+            })
+            .collect();
+        (a, grid, side as f64 / (GRID - 1) as f64, now)
+    }
+
+    #[test]
+    fn the_picture_off_the_mesh_moves_as_the_border_beside_it() {
+        let (a, grid, step, now) = turned(0.6);
         // At each border vertex (where it is now), the field's displacement against the
         // vertex's own: the seam a turned face shows is their difference.
         let (mut worst, mut moved) = (0.0f64, 0.0f64);
-        for &i in &OVAL {
-            let q = a
-                .camera
-                .project(turned.apply(&r, a.mesh.positions[i]), side);
-            let own = [q.x - a.rest_xy[i][0], q.y - a.rest_xy[i][1]];
-            let d = grid_at(&grid, step, q.x, q.y);
+        for (q, &i) in now.iter().zip(&OVAL) {
+            let own = [q[0] - a.rest_xy[i][0], q[1] - a.rest_xy[i][1]];
+            let d = grid_at(&grid, step, q[0], q[1]);
             worst = worst.max(((d[0] - own[0]).powi(2) + (d[1] - own[1]).powi(2)).sqrt());
             moved = moved.max(own[0].hypot(own[1]));
         }
@@ -604,55 +615,16 @@ mod tests {
 
     #[test]
     fn the_clothes_under_the_neck_stay_while_the_hair_follows_the_head() {
-        let side = 128;
-        let photo = Photo {
-            width: side,
-            height: side,
-            rgb: vec![0.5; side * side * 3],
-        };
-        let spec = RenderSpec {
-            size: side,
-            ..RenderSpec::default()
-        };
         // A face a third of the frame high, so there is room above and below it.
-        let a = Anchor::new(
-            &photo,
-            (Pose::default(), 0.3 * side as f64 / 16.0),
-            crate::render::sh::white(1.0, 0.0, [0.0, 0.0, 1.0]),
-            &spec,
-            2,
-            0,
-        )
-        .unwrap();
-        let turned = Pose {
-            yaw_deg: 10.0,
-            pitch_deg: -5.0,
-            ..Pose::default()
-        };
-        let grid = a.displacement(&turned);
-        let step = side as f64 / (GRID - 1) as f64;
-        let r = turned.rotation();
-        let ys: Vec<f64> = OVAL
-            .iter()
-            .map(|&i| {
-                a.camera
-                    .project(turned.apply(&r, a.mesh.positions[i]), side)
-                    .y
-            })
-            .collect();
-        let (top, chin) = (
-            ys.iter().copied().fold(f64::MAX, f64::min),
-            ys.iter().copied().fold(f64::MIN, f64::max),
-        );
+        let (a, grid, step, now) = turned(0.3);
+        let top = now.iter().map(|q| q[1]).fold(f64::MAX, f64::min);
+        let chin = now.iter().map(|q| q[1]).fold(f64::MIN, f64::max);
         // Half the face's height under the chin and over the forehead.
         let h = 0.5 * a.face_px;
-        assert!(chin + h < side as f64 && top - h > 0.0, "{top} {chin} {h}");
+        assert!(chin + h < 128.0 && top - h > 0.0, "{top} {chin} {h}");
         let len = |d: [f64; 2]| d[0].hypot(d[1]);
-        let x = 0.5 * side as f64;
-        let (below, above) = (
-            len(grid_at(&grid, step, x, chin + h)),
-            len(grid_at(&grid, step, x, top - h)),
-        );
+        let below = len(grid_at(&grid, step, 64.0, chin + h));
+        let above = len(grid_at(&grid, step, 64.0, top - h));
         assert!(
             below < 0.1 * above && above > 0.5,
             "below {below} above {above}"
