@@ -27,20 +27,26 @@ pub fn deca_constants() -> [f64; 9] {
     ]
 }
 
-/// The 9 basis values of unit normal `n`, constants applied.
-pub fn basis(n: [f64; 3], k: &[f64; 9]) -> [f64; 9] {
+/// The 9 basis polynomials of unit normal `n`, in DECA's order, without their constants.
+pub fn polynomials(n: [f64; 3]) -> [f64; 9] {
     let [x, y, z] = n;
     [
-        k[0],
-        k[1] * x,
-        k[2] * y,
-        k[3] * z,
-        k[4] * x * y,
-        k[5] * x * z,
-        k[6] * y * z,
-        k[7] * (x * x - y * y),
-        k[8] * (3.0 * z * z - 1.0),
+        1.0,
+        x,
+        y,
+        z,
+        x * y,
+        x * z,
+        y * z,
+        x * x - y * y,
+        3.0 * z * z - 1.0,
     ]
+}
+
+/// The 9 basis values of unit normal `n`, constants applied.
+pub fn basis(n: [f64; 3], k: &[f64; 9]) -> [f64; 9] {
+    let p = polynomials(n);
+    std::array::from_fn(|j| k[j] * p[j])
 }
 
 /// 9 × RGB coefficients, DECA's layout (`[9][3]`).
@@ -94,22 +100,11 @@ pub fn white(a: f64, d: f64, dir: [f64; 3]) -> Coefficients {
 /// π/4 on the light's own SH): within 0.1 · d of the clamped cosine everywhere, and never below
 /// −0.04 · d, where [`white`]'s linear lobe goes to −d on the side facing away.
 pub fn directional(d: f64, dir: [f64; 3]) -> Coefficients {
-    let [x, y, z] = dir;
     // Each basis function's normalisation N_j (DECA's constant is the band weight × N_j,
     // except the constant term's, which is N_0 alone) and its polynomial at the light.
     let n1 = (3.0 / (4.0 * PI)).sqrt();
     let n2 = 0.5 * (15.0 / PI).sqrt();
-    let p = [
-        1.0,
-        x,
-        y,
-        z,
-        x * y,
-        x * z,
-        y * z,
-        x * x - y * y,
-        3.0 * z * z - 1.0,
-    ];
+    let p = polynomials(dir);
     let norm = [
         PI / (4.0 * PI).sqrt(),
         n1,
