@@ -122,12 +122,9 @@ impl Axis {
     /// its steps spreads as `step` · √n over n ≫ 1/(1 − a) frames, as the paper's walk does.
     /// A bounce off the bound turns the velocity back.
     fn step(&mut self, xi: f64, step: f64, max: f64, a: f64) {
-        self.v = if a > 0.0 {
-            let sd = step * ((1.0 - a) / (1.0 + a)).sqrt();
-            a * self.v + (1.0 - a * a).sqrt() * sd * xi
-        } else {
-            step * xi
-        };
+        // At a = 0 this is step · xi exactly: the paper's walk is the same formula.
+        let sd = step * ((1.0 - a) / (1.0 + a)).sqrt();
+        self.v = a * self.v + (1.0 - a * a).sqrt() * sd * xi;
         let free = self.x + self.v;
         self.x = reflect(free, max);
         if free.abs() > max {
