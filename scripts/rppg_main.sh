@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main rPPG job: make a balanced training set with our generator (configs/rppg_train_set.toml:
-# 60 identities, Fitzpatrick I–VI equally, 30 s each, light, camera, SH, flicker, exposure, noise
+# 60 identities, Fitzpatrick I–VI equally, 30 s each at 144 px, light, camera, SH, flicker, exposure, noise
 # and head motion varied), train PhysNet on it (configs/rppg.toml: 24 px, chunks of 128, Adam
 # 1e-3), and score it on the held-out set (configs/rppg_test_set.toml: other identities, the 8
 # cameras and the PPG recording training never saw, another seed) beside POS and CHROM.
