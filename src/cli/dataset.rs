@@ -92,7 +92,19 @@ pub enum RppgCmd {
         /// its fundamental is read at its rate.
         #[arg(long, value_enum, default_value_t = crate::video::pulse::HrEstimator::Peak)]
         hr: crate::video::pulse::HrEstimator,
+        /// Read each HR on periodogram bins this many times finer than the toolbox's (the
+        /// signal zero-padded to N × the next power of 2; 1, the default, is the toolbox's
+        /// nfft): a power of 2 from 1 to 64.
+        #[arg(long, default_value_t = 1, value_parser = parse_pad)]
+        hr_pad: usize,
     },
+}
+
+fn parse_pad(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n.is_power_of_two() && n <= 64 => Ok(n),
+        _ => Err(format!("expected a power of 2 from 1 to 64, got `{s}`")),
+    }
 }
 
 pub(super) fn dataset(a: DatasetArgs, backend: Backend) -> Result<()> {
@@ -164,6 +176,7 @@ pub(super) fn rppg(what: RppgCmd, backend: Backend) -> Result<()> {
             cache,
             baselines,
             hr,
+            hr_pad,
         } => {
             let cache = cache.unwrap_or_else(|| default_cache(&checkpoint));
             let r = crate::rppg::evaluate::evaluate(
@@ -172,7 +185,10 @@ pub(super) fn rppg(what: RppgCmd, backend: Backend) -> Result<()> {
                 split.name(),
                 &cache,
                 baselines,
-                hr,
+                crate::rppg::post::HrRead {
+                    estimator: hr,
+                    pad: hr_pad,
+                },
                 backend,
             )?;
             eprint!("{}", crate::rppg::evaluate::markdown(&r));
@@ -215,4 +231,18 @@ fn predict(checkpoint: &Path, input: &Path, out: &Path, backend: Backend) -> Res
         .map_err(|e| Error::Internal(e.to_string()))?;
     crate::io::write_atomic(out, &bytes)?;
     print_json(&serde_json::json!({ "out": out, "clips": dims[0], "frames": dims[2] }))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn hr_pad_takes_powers_of_two_up_to_64() {
+        for (s, n) in [("1", 1), ("8", 8), ("64", 64)] {
+            assert_eq!(super::parse_pad(s), Ok(n));
+        }
+        for bad in ["0", "3", "128", "-2", "x", ""] {
+            let e = super::parse_pad(bad).unwrap_err();
+            assert!(e.contains("power of 2") && e.contains(bad), "{bad}: {e}");
+        }
+    }
 }

@@ -149,6 +149,10 @@ pub struct SceneDraws {
     pub motion_smooth_frames: Range,
     /// Linear grey level behind the face.
     pub background: Range,
+    /// The face's height as a share of the frame's (`[render] fill`): [0, 0], the default,
+    /// draws nothing and keeps the renderer's 0.9 (the face filling the frame); a webcam
+    /// films a face at about 0.4 (200 of UBFC-rPPG's 480 rows).
+    pub fill: Range,
     /// The skin surface's highlights (`[render.specular]`): Fresnel reflectance at normal
     /// incidence (0: none; 0.028 is an index of 1.4) and the facets' RMS slope. [0, 0]: none,
     /// and nothing drawn.
@@ -174,6 +178,7 @@ impl Default for SceneDraws {
             motion_max_deg: [8.0, 8.0],
             motion_smooth_frames: [0.0, 0.0],
             background: [0.05, 0.05],
+            fill: [0.0, 0.0],
             specular_f0: [0.0, 0.0],
             specular_roughness: [0.35, 0.35],
         }
@@ -381,6 +386,9 @@ impl DatasetConfig {
             1000.0,
         )?;
         check_range("scene.background", d.background, 0.0, 1.0)?;
+        if d.fill != [0.0, 0.0] {
+            check_range("scene.fill", d.fill, 0.1, 2.0)?;
+        }
         check_range("scene.specular_f0", d.specular_f0, 0.0, 0.2)?;
         check_range("scene.specular_roughness", d.specular_roughness, 0.05, 1.0)?;
         Ok(())

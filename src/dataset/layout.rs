@@ -93,6 +93,9 @@ pub fn scene_of(
             smooth_frames: v.motion_smooth_frames,
             ..Default::default()
         }),
+        fill: v
+            .fill
+            .unwrap_or(crate::render::spec::RenderSpec::default().fill),
         ..Default::default()
     });
     s.validate()?;

@@ -70,6 +70,8 @@ pub struct VideoDraw {
     /// The head velocity's correlation time, frames (0: the paper's walk).
     pub motion_smooth_frames: f64,
     pub background: f64,
+    /// The face's height as a share of the frame's; None: the renderer's default.
+    pub fill: Option<f64>,
     /// The skin's highlights: (f0, roughness); None without (`scene.specular_f0` [0, 0], or a
     /// draw of 0).
     pub specular: Option<[f64; 2]>,
@@ -349,6 +351,7 @@ impl Plan {
                 seed: rng.random(),
                 specular: None,
                 motion_smooth_frames: 0.0,
+                fill: None,
             };
             // Drawn last, and only when asked for, so a config without highlights draws the
             // same videos as before they existed.
@@ -360,6 +363,9 @@ impl Plan {
             // The same: drawn only when asked for.
             if d.motion_smooth_frames[1] > 0.0 {
                 v.motion_smooth_frames = draw(&mut rng, d.motion_smooth_frames);
+            }
+            if d.fill[1] > 0.0 {
+                v.fill = Some(draw(&mut rng, d.fill));
             }
             let p = ppg_at_rate(&v.ppg, &recs, c.fps, frames)?;
             v.mean_hr_bpm =
@@ -487,6 +493,26 @@ mod tests {
             let mut b = b.clone();
             b.motion_smooth_frames = 0.0;
             assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
+    }
+
+    #[test]
+    fn framing_is_drawn_only_when_asked_and_leaves_the_other_draws_alone() {
+        let plain = Plan::new(&config(""), None).unwrap();
+        assert!(plain.videos.iter().all(|v| v.fill.is_none()));
+        let framed = Plan::new(&config("fill = [0.35, 0.5]\n"), None).unwrap();
+        for (a, b) in plain.videos.iter().zip(&framed.videos) {
+            assert!((0.35..=0.5).contains(&b.fill.unwrap()));
+            let mut b = b.clone();
+            b.fill = None;
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
+        for bad in ["[0.05, 0.5]", "[0.5, 0.4]", "[0.5, 3.0]"] {
+            let text = format!(
+                "seed = 5\nseconds = 4.0\nlayouts = [\"biofacenet\"]\n[identities]\nsimulated = 1\n[skin]\ntypes = [\"I\"]\nper_identity = 1\n[ppg]\nhr_bpm = [50.0, 120.0]\n[scene]\nfill = {bad}\n"
+            );
+            let e = DatasetConfig::from_toml(&text, Path::new("dataset.toml")).unwrap_err();
+            assert!(e.to_string().contains("scene.fill"), "{bad}: {e}");
         }
     }
 }

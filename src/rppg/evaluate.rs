@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::rppg::data::{Chunk, cached_chunks};
-use crate::rppg::post::{Metrics, VideoHr, metrics, per_video};
+use crate::rppg::post::{HrRead, Metrics, VideoHr, metrics, per_video};
 use crate::rppg::train::{RppgConfig, batch, load_model, split_videos};
 use crate::video::pulse::HrEstimator;
 
@@ -40,6 +40,8 @@ pub struct Report {
     pub checkpoint: PathBuf,
     /// How each HR was read off the periodogram: `peak` (the toolbox's) or `harmonic`.
     pub hr_estimator: HrEstimator,
+    /// The periodogram's bins, this many times finer than the toolbox's (1: its nfft).
+    pub hr_pad: usize,
     pub videos: Vec<VideoRow>,
     pub overall: Metrics,
     pub groups: Vec<(String, Metrics)>,
@@ -104,7 +106,7 @@ fn baseline(
     frames: usize,
     (src, fps): (f64, f64),
     method: crate::video::pulse::Method,
-    est: HrEstimator,
+    est: HrRead,
 ) -> Result<VideoHr> {
     use crate::rppg::rate;
     let mask = dir.join("mask.png");
@@ -154,7 +156,7 @@ pub fn evaluate(
     split: &str,
     cache: &Path,
     baselines: bool,
-    est: HrEstimator,
+    est: HrRead,
     backend: crate::backend::Backend,
 ) -> Result<Report> {
     let device = backend.device()?;
@@ -250,7 +252,8 @@ pub fn evaluate(
     };
     Ok(Report {
         checkpoint: run.to_path_buf(),
-        hr_estimator: est,
+        hr_estimator: est.estimator,
+        hr_pad: est.pad,
         videos: rows,
         overall,
         groups,
@@ -276,7 +279,14 @@ pub fn markdown(r: &Report) -> String {
         HrEstimator::Peak => "the periodogram's peak (the toolbox's)",
         HrEstimator::Harmonic => "the harmonic rule (`--hr harmonic`)",
     };
-    let mut s = format!("HR read at {how}:\n\n");
+    let mut s = if r.hr_pad > 1 {
+        format!(
+            "HR read at {how}, on bins {}× finer than the toolbox's:\n\n",
+            r.hr_pad
+        )
+    } else {
+        format!("HR read at {how}:\n\n")
+    };
     s.push_str(&table(&r.methods));
     if !r.against_truth.is_empty() {
         s.push_str(

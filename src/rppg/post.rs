@@ -92,10 +92,31 @@ pub fn bandpass(x: &[f64], fps: f64) -> Result<Vec<f64>> {
     crate::video::pulse::butter_filtfilt(x, 1, BAND_HZ, fps, "fps", "signal")
 }
 
+/// How each HR is read off the periodogram: by which rule, and on bins `pad` times finer than
+/// the toolbox's (the signal zero-padded to `pad` × the next power of 2 ≥ n; 1 is the
+/// toolbox's nfft). A 60-s video at 30 fps has bins of 0.88 BPM at 1 and 0.11 BPM at 8, so the
+/// HRs of our videos, whose true HR is known, are not rounded to the toolbox's grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct HrRead {
+    pub estimator: HrEstimator,
+    pub pad: usize,
+}
+
+impl From<HrEstimator> for HrRead {
+    fn from(estimator: HrEstimator) -> Self {
+        HrRead { estimator, pad: 1 }
+    }
+}
+
 /// The one-sided periodogram's frequencies and powers (boxcar window, nfft = the next power
 /// of 2 ≥ n; powers up to a constant factor, which neither the peak nor the SNR sees).
 pub fn periodogram(x: &[f64], fps: f64) -> (Vec<f64>, Vec<f64>) {
-    let nfft = x.len().max(1).next_power_of_two();
+    periodogram_padded(x, fps, 1)
+}
+
+/// [`periodogram`] on `pad` × its nfft (`pad` ≥ 1): the same spectrum sampled more finely.
+pub fn periodogram_padded(x: &[f64], fps: f64, pad: usize) -> (Vec<f64>, Vec<f64>) {
+    let nfft = x.len().max(1).next_power_of_two() * pad.max(1);
     let mut buf: Vec<Complex<f64>> = (0..nfft)
         .map(|k| Complex::new(x.get(k).copied().unwrap_or(0.0), 0.0))
         .collect();
@@ -115,9 +136,11 @@ pub fn fft_hr(x: &[f64], fps: f64) -> f64 {
 /// `Harmonic` is `video::pulse`'s rule (of the band's peaks with at least 15 % of the top
 /// power, the one with the most power at itself plus its 2nd harmonic), so a pulse whose 2nd
 /// harmonic the detrend and band-pass have lifted above its fundamental is read at its rate.
-pub fn fft_hr_with(x: &[f64], fps: f64, est: HrEstimator) -> f64 {
-    let (f, p) = periodogram(x, fps);
-    crate::video::pulse::peak_bin(&f, &p, BAND_HZ, est).map_or(f64::NAN, |k| 60.0 * f[k])
+/// On bins `pad` times finer where `read` says so ([`HrRead`]).
+pub fn fft_hr_with(x: &[f64], fps: f64, read: impl Into<HrRead>) -> f64 {
+    let read = read.into();
+    let (f, p) = periodogram_padded(x, fps, read.pad);
+    crate::video::pulse::peak_bin(&f, &p, BAND_HZ, read.estimator).map_or(f64::NAN, |k| 60.0 * f[k])
 }
 
 /// SNR (dB): power within ±6 BPM of `hr_label`'s first two harmonics over the rest of the band.
@@ -172,8 +195,9 @@ pub fn per_video(
     label: &[f64],
     fps: f64,
     diff: bool,
-    est: HrEstimator,
+    read: impl Into<HrRead>,
 ) -> Result<VideoHr> {
+    let read = read.into();
     let prep = |x: &[f64]| -> Result<Vec<f64>> {
         let s: Vec<f64> = if diff {
             x.iter()
@@ -188,10 +212,10 @@ pub fn per_video(
         bandpass(&detrend(&s, DETREND_LAMBDA), fps)
     };
     let (p, l) = (prep(pred)?, prep(label)?);
-    let hr_label = fft_hr_with(&l, fps, est);
+    let hr_label = fft_hr_with(&l, fps, read);
     Ok(VideoHr {
         hr_label_bpm: hr_label,
-        hr_pred_bpm: fft_hr_with(&p, fps, est),
+        hr_pred_bpm: fft_hr_with(&p, fps, read),
         snr_db: snr_db(&p, hr_label, fps),
         macc: macc(&p, &l),
     })
@@ -335,5 +359,43 @@ mod tests {
         assert_eq!(m.mae_bpm, 0.0);
         assert!(bandpass(&x[..5], fps).is_err());
         assert!(bandpass(&x, 5.0).is_err());
+    }
+
+    #[test]
+    fn a_padded_periodogram_reads_a_rate_between_the_toolboxs_bins() {
+        // 60 s at 30 fps: nfft 2048, bins of 0.879 BPM; 75.23 BPM lies 0.41 of a bin from
+        // the nearest, 74.71 … 75.59.
+        let (fps, hr) = (30.0, 75.23);
+        let x: Vec<f64> = (0..1800)
+            .map(|i| (std::f64::consts::TAU * hr / 60.0 * i as f64 / fps).sin())
+            .collect();
+        let diff: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).chain([0.0]).collect();
+        let bin = 60.0 * fps / 2048.0;
+        let at = |pad: usize| {
+            let read = HrRead {
+                estimator: HrEstimator::Peak,
+                pad,
+            };
+            per_video(&diff, &diff, fps, true, read)
+                .unwrap()
+                .hr_pred_bpm
+        };
+        let one = at(1);
+        // Pad 1 is the toolbox's nfft, the estimator's own path.
+        let plain = per_video(&diff, &diff, fps, true, HrEstimator::Peak).unwrap();
+        assert_eq!(one, plain.hr_pred_bpm);
+        assert!(
+            (one - hr).abs() > 0.3 && (one - hr).abs() <= bin / 2.0,
+            "{one}"
+        );
+        for pad in [8, 16] {
+            let v = at(pad);
+            // Within half of its own, finer bin (and the detrend's and band-pass's pull).
+            assert!((v - hr).abs() < bin / pad as f64, "pad {pad}: {v}");
+        }
+        let (f1, _) = periodogram(&x, fps);
+        let (f8, p8) = periodogram_padded(&x, fps, 8);
+        assert_eq!((f1.len(), f8.len()), (1025, 8193));
+        assert!((f8[8] - f1[1]).abs() < 1e-12 && p8.iter().all(|v| v.is_finite()));
     }
 }
