@@ -6,10 +6,11 @@
 # cameras and the PPG recording training never saw, another seed) beside POS and CHROM; then
 # on the same held-out videos framed as a webcam frames a face (configs/rppg_test_framed.toml:
 # 256 px, the face 0.38–0.48 of the frame, so the crop holds background around it).
-# It scores twice: the toolbox's HR (the periodogram's peak, evaluate.json) and the harmonic
-# rule (`--hr harmonic`, evaluate_harmonic.json).
+# It scores each held-out set twice: the toolbox's HR (the periodogram's peak, evaluate.json,
+# evaluate_framed.json) and the harmonic rule (`--hr harmonic`, evaluate_harmonic.json,
+# evaluate_framed_harmonic.json).
 # Usage: scripts/rppg_main.sh [OUT]   (RESUME=1 continues an interrupted training;
-#        CONFIG=configs/rppg_prn.toml trains PRN instead, about 24 min)
+#        CONFIG=configs/rppg_prn.toml trains PRN instead, about 35 min)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/rppg_main}
