@@ -10,7 +10,7 @@
 # evaluate_framed.json) and the harmonic rule (`--hr harmonic`, evaluate_harmonic.json,
 # evaluate_framed_harmonic.json).
 # Usage: scripts/rppg_main.sh [OUT]   (RESUME=1 continues an interrupted training;
-#        CONFIG=configs/rppg_prn.toml trains PRN instead, about 35 min)
+#        CONFIG=configs/rppg_prn.toml trains PRN instead, 36 min here)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/rppg_main}
