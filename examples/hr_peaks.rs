@@ -20,14 +20,7 @@ fn main() {
                 .map(|&v| v as f64),
         );
     }
-    let s: Vec<f64> = pred
-        .iter()
-        .scan(0.0, |acc, v| {
-            *acc += v;
-            Some(*acc)
-        })
-        .collect();
-    let p = post::bandpass(&post::detrend(&s, post::DETREND_LAMBDA), cfg.data.fps).unwrap();
+    let p = post::processed(&pred, cfg.data.fps, true).unwrap();
     let (f, pw) = post::periodogram_padded(&p, cfg.data.fps, pad);
     let inside = |k: usize| f[k] >= post::BAND_HZ.0 && f[k] <= post::BAND_HZ.1;
     let top = (1..f.len() - 1)

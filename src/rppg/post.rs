@@ -188,6 +188,22 @@ pub struct VideoHr {
     pub macc: f64,
 }
 
+/// The signal an HR is read from: `x` integrated (its running sum) when it is DiffNormalized
+/// (`diff`), detrended (λ 100) and band-passed (0.6–3.3 Hz), as the toolbox post-processes it.
+pub fn processed(x: &[f64], fps: f64, diff: bool) -> Result<Vec<f64>> {
+    let s: Vec<f64> = if diff {
+        x.iter()
+            .scan(0.0, |acc, v| {
+                *acc += v;
+                Some(*acc)
+            })
+            .collect()
+    } else {
+        x.to_vec()
+    };
+    bandpass(&detrend(&s, DETREND_LAMBDA), fps)
+}
+
 /// A video's prediction and label (DiffNormalized when `diff`) → its HR (both read by `est`),
 /// SNR and MACC.
 pub fn per_video(
@@ -198,20 +214,7 @@ pub fn per_video(
     read: impl Into<HrRead>,
 ) -> Result<VideoHr> {
     let read = read.into();
-    let prep = |x: &[f64]| -> Result<Vec<f64>> {
-        let s: Vec<f64> = if diff {
-            x.iter()
-                .scan(0.0, |acc, v| {
-                    *acc += v;
-                    Some(*acc)
-                })
-                .collect()
-        } else {
-            x.to_vec()
-        };
-        bandpass(&detrend(&s, DETREND_LAMBDA), fps)
-    };
-    let (p, l) = (prep(pred)?, prep(label)?);
+    let (p, l) = (processed(pred, fps, diff)?, processed(label, fps, diff)?);
     let hr_label = fft_hr_with(&l, fps, read);
     Ok(VideoHr {
         hr_label_bpm: hr_label,
